@@ -1,0 +1,5 @@
+import sys
+
+from fallguard.cli import main
+
+sys.exit(main())

@@ -1,0 +1,85 @@
+"""Results of the depth path."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class FloorPlane:
+    """The support plane (floor, or table in mOSD) found in a frame.
+
+    The plane is ``normal_camera . p + offset_camera_m = 0`` in the camera frame with
+    a unit normal pointing up, towards the camera (so ``offset_camera_m`` > 0 is the
+    camera's height above the plane).
+
+    Attributes
+    ----------
+    found : bool
+        False when no floor is in view; then ``reason`` says why and the plane
+        fields are NaN.
+    normal_camera : ndarray, shape (3,)
+    offset_camera_m : float
+    inlier_ratio : float
+        Floor inliers over valid depth pixels.
+    camera_height_m, camera_pitch_deg : float
+        Implied by the plane: height above it and pitch below horizontal.
+    inlier_mask : ndarray, shape (H, W), bool, or None
+    reason : str
+        How the plane was chosen, or why none was.
+    """
+
+    found: bool
+    normal_camera: np.ndarray
+    offset_camera_m: float
+    inlier_ratio: float = 0.0
+    camera_height_m: float = float("nan")
+    camera_pitch_deg: float = float("nan")
+    inlier_mask: np.ndarray | None = None
+    reason: str = ""
+
+    @classmethod
+    def none(cls, reason: str) -> FloorPlane:
+        return cls(False, np.full(3, np.nan), float("nan"), reason=reason)
+
+    def height_above_m(self, points_camera_m: np.ndarray) -> np.ndarray:
+        """Signed height of camera-frame points above the plane, shape (...)."""
+        return np.asarray(points_camera_m) @ self.normal_camera + self.offset_camera_m
+
+
+@dataclass
+class DepthObject:
+    """One obstacle segmented from the points above the floor.
+
+    Attributes
+    ----------
+    mask : ndarray, shape (H, W), bool
+        Pixels of the object.
+    bbox_px : (x0, y0, x1, y1)
+        Pixel box, inclusive-exclusive (x1, y1 one past the last pixel).
+    centroid_camera_m : ndarray, shape (3,)
+    centroid_world_m : ndarray, shape (3,), or None when the pose is unknown
+    extent_m : ndarray, shape (3,)
+        Size along the floor's two in-plane axes and its normal (length, width, height).
+    top_height_m, bottom_height_m : float
+        Highest and lowest point above the floor.
+    footprint_area_m2 : float
+        Area of the object's projection on the floor.
+    n_points : int
+    mean_color : ndarray, shape (3,), uint8 RGB
+    """
+
+    mask: np.ndarray
+    bbox_px: tuple[int, int, int, int]
+    centroid_camera_m: np.ndarray
+    centroid_world_m: np.ndarray | None
+    extent_m: np.ndarray
+    top_height_m: float
+    bottom_height_m: float
+    footprint_area_m2: float
+    n_points: int
+    mean_color: np.ndarray
+    id: int = 0
+    extra: dict[str, object] = field(default_factory=dict)

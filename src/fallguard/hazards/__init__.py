@@ -1,0 +1,1 @@
+"""Hazard reasoning: ontology categories, semantic map, fusion rules, severity."""

@@ -18,6 +18,7 @@ demo: $(STAMP)
 	$(VENV)/bin/fallguard demo --out out/demo
 
 test: $(STAMP)
+	bash tools/install_system_deps.sh
 	$(PY) -m pytest -q
 
 lint: $(STAMP)

@@ -1,0 +1,1 @@
+"""RGB path: 3D localization of detector boxes."""

@@ -1,0 +1,239 @@
+"""Organized PCD files (PCL / OpenNI grabbers) read with pypcd4.
+
+An organized cloud (HEIGHT > 1) is an image: point (row v, column u) is pixel (u, v).
+Depth is the z of each point (NaN stays NaN); color comes from the packed ``rgb``
+(float32 bits) or ``rgba`` (uint32) field, ``0xAARRGGBB``. When no camera is known,
+the pinhole intrinsics are fitted by least squares to the XYZ (u = fx X/Z + cx,
+v = fy Y/Z + cy).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from fallguard.errors import InputError
+from fallguard.frame import CameraIntrinsics, Frame
+
+# A fitted camera must explain the pixel grid to this RMS, else the cloud is not a
+# plain pinhole projection (e.g. transformed or filtered) and the fit is refused.
+MAX_FIT_RMS_PX = 0.5
+# Fewer valid points than this cannot pin down four parameters robustly.
+MIN_FIT_POINTS = 100
+_COLOR_FIELDS = ("rgb", "rgba")
+# An ASCII rgb column written as an integer (PCL >= 1.8 writes the uint32 bits) is
+# told from the old float form by magnitude: packed colors as floats are < 1e-30 or NaN.
+_ASCII_RGB_INT_MIN = 1.0
+
+
+@dataclass
+class PcdCloud:
+    """An organized cloud as images.
+
+    Attributes
+    ----------
+    xyz_m : ndarray, shape (H, W, 3), float32
+        Points in the sensor (optical) frame, metres; NaN for no return.
+    color : ndarray, shape (H, W, 3), uint8, or None
+        RGB from the packed field; None when the cloud has no color field.
+    path : Path
+    viewpoint : tuple of 7 floats
+        PCD VIEWPOINT (tx ty tz qw qx qy qz) as stored; informational only.
+    encoding : str
+        ascii, binary or binary_compressed.
+    fields : tuple of str
+    """
+
+    xyz_m: np.ndarray
+    color: np.ndarray | None
+    path: Path
+    viewpoint: tuple[float, ...] = ()
+    encoding: str = ""
+    fields: tuple[str, ...] = field(default_factory=tuple)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.xyz_m.shape[:2]
+
+
+def unpack_rgb(packed: np.ndarray) -> np.ndarray:
+    """RGB (..., 3) uint8 from packed ``0xAARRGGBB`` values (uint32, or float32 bits)."""
+    bits = np.ascontiguousarray(packed)
+    bits = bits.view(np.uint32) if bits.dtype == np.float32 else bits.astype(np.uint32)
+    r = (bits >> 16) & 0xFF
+    g = (bits >> 8) & 0xFF
+    b = bits & 0xFF
+    return np.stack([r, g, b], axis=-1).astype(np.uint8)
+
+
+def _ascii_rgb_column(path: Path, metadata: object, index: int) -> np.ndarray:
+    """Re-read one ASCII column as float64 and recover the packed bits.
+
+    pypcd4 parses TYPE F columns as float32, which rounds an integer-written rgb
+    (the low 8 bits, blue, are lost); float64 holds any uint32 exactly.
+    """
+    with path.open("rb") as fp:
+        for line in fp:
+            if line.strip().upper().startswith(b"DATA"):
+                break
+        values = np.loadtxt(fp, dtype=np.float64, usecols=(index,), ndmin=1)
+    as_int = np.isfinite(values) & (np.abs(values) >= _ASCII_RGB_INT_MIN)
+    out = values.astype(np.float32).view(np.uint32).copy()
+    out[as_int] = values[as_int].astype(np.uint32)
+    return out
+
+
+def read_pcd(path: str | Path) -> PcdCloud:
+    """Read an organized PCD (ascii, binary or binary_compressed) with x, y, z fields.
+
+    Raises
+    ------
+    InputError
+        Missing or unreadable file, no x/y/z fields, or an unorganized cloud (HEIGHT 1).
+    """
+    from pypcd4 import PointCloud
+
+    path = Path(path)
+    if not path.exists():
+        raise InputError(path, "PCD file not found")
+    if not path.is_file():
+        raise InputError(path, "PCD path is not a regular file")
+    try:
+        cloud = PointCloud.from_path(path)
+        meta = cloud.metadata
+        data = cloud.pc_data
+    except Exception as exc:  # pypcd4 raises pydantic, lzf, struct and numpy errors
+        detail = str(exc).splitlines()[0] if str(exc) else ""
+        raise InputError(
+            path, f"unreadable PCD ({exc.__class__.__name__}: {detail[:120]})"
+        ) from None
+    fields = tuple(meta.fields)
+    missing = [f for f in ("x", "y", "z") if f not in fields]
+    if missing:
+        raise InputError(path, f"PCD has no {'/'.join(missing)} field (fields: {fields})")
+    h, w = int(meta.height), int(meta.width)
+    if h <= 1:
+        raise InputError(path, f"PCD is not organized (WIDTH {w} HEIGHT {h}); need an image grid")
+    if len(data) != h * w:
+        raise InputError(path, f"PCD holds {len(data)} points but WIDTH x HEIGHT is {w}x{h}")
+    xyz = np.stack([data["x"], data["y"], data["z"]], axis=-1).astype(np.float32)
+    xyz = xyz.reshape(h, w, 3)
+    color = None
+    color_field = next((f for f in _COLOR_FIELDS if f in fields), None)
+    if color_field is not None:
+        encoding = str(meta.data.value)
+        if encoding == "ascii" and meta.type[fields.index(color_field)] == "F":
+            packed = _ascii_rgb_column(path, meta, _column_index(meta, color_field))
+        else:
+            packed = data[color_field]
+        color = unpack_rgb(packed).reshape(h, w, 3)
+    return PcdCloud(
+        xyz_m=xyz,
+        color=color,
+        path=path,
+        viewpoint=tuple(float(v) for v in meta.viewpoint),
+        encoding=str(meta.data.value),
+        fields=fields,
+    )
+
+
+def _column_index(metadata: object, name: str) -> int:
+    """Index of the first ASCII column of field ``name`` (fields may have COUNT > 1)."""
+    col = 0
+    for f, count in zip(metadata.fields, metadata.count, strict=True):  # type: ignore[attr-defined]
+        if f == name:
+            return col
+        col += int(count)
+    raise KeyError(name)
+
+
+@dataclass(frozen=True)
+class IntrinsicsFit:
+    """Result of :func:`fit_intrinsics`: the camera and how well it explains the grid."""
+
+    intrinsics: CameraIntrinsics
+    rms_px: float
+    n_points: int
+
+
+def fit_intrinsics(xyz_m: np.ndarray, source: str | Path = "cloud") -> IntrinsicsFit:
+    """Fit pinhole intrinsics to an organized cloud by linear least squares.
+
+    Solves u = fx X/Z + cx and v = fy Y/Z + cy over the valid points (Z > 0).
+
+    Parameters
+    ----------
+    xyz_m : ndarray, shape (H, W, 3)
+    source : named in errors.
+
+    Raises
+    ------
+    InputError
+        Too few valid points, or a residual above ``MAX_FIT_RMS_PX`` (not a pinhole grid).
+    """
+    h, w = xyz_m.shape[:2]
+    z = xyz_m[..., 2].astype(np.float64)
+    valid = np.isfinite(xyz_m).all(axis=-1) & (z > 0)
+    n = int(valid.sum())
+    if n < MIN_FIT_POINTS:
+        raise InputError(source, f"only {n} valid points; cannot fit the camera intrinsics")
+    v_px, u_px = np.nonzero(valid)
+    a = xyz_m[..., 0][valid] / z[valid]
+    b = xyz_m[..., 1][valid] / z[valid]
+    ones = np.ones_like(a)
+    (fx, cx), *_ = np.linalg.lstsq(np.stack([a, ones], 1), u_px.astype(np.float64), rcond=None)
+    (fy, cy), *_ = np.linalg.lstsq(np.stack([b, ones], 1), v_px.astype(np.float64), rcond=None)
+    resid = np.concatenate([fx * a + cx - u_px, fy * b + cy - v_px])
+    rms = float(np.sqrt(np.mean(resid**2)))
+    if not (np.isfinite(rms) and rms <= MAX_FIT_RMS_PX and fx > 0 and fy > 0):
+        raise InputError(
+            source, f"cloud is not a pinhole image grid (fit RMS {rms:.2f} px); pass a camera"
+        )
+    intr = CameraIntrinsics(float(fx), float(fy), float(cx), float(cy), w, h)
+    return IntrinsicsFit(intr, rms, n)
+
+
+def pcd_to_frame(
+    path: str | Path,
+    intrinsics: CameraIntrinsics | None = None,
+    frame_id: str | None = None,
+    T_world_camera: np.ndarray | None = None,
+    timestamp_s: float = 0.0,
+) -> Frame:
+    """A Frame from an organized PCD: depth = z, color from the packed field.
+
+    Parameters
+    ----------
+    intrinsics : the camera; default: fitted to the cloud (:func:`fit_intrinsics`).
+    frame_id : default: the file stem.
+
+    A cloud without a color field gives a black image and ``meta["color_missing"]``.
+    """
+    cloud = read_pcd(path)
+    h, w = cloud.shape
+    if intrinsics is None:
+        fit = fit_intrinsics(cloud.xyz_m, cloud.path)
+        intrinsics = fit.intrinsics
+        meta: dict[str, object] = {"intrinsics_fit_rms_px": fit.rms_px}
+    else:
+        meta = {}
+        if intrinsics.shape != (h, w):
+            raise InputError(
+                cloud.path,
+                f"cloud is {w}x{h} but the camera is {intrinsics.width_px}x{intrinsics.height_px}",
+            )
+    color = cloud.color
+    if color is None:
+        color = np.zeros((h, w, 3), dtype=np.uint8)
+        meta["color_missing"] = True
+    return Frame(
+        color=color,
+        depth_m=cloud.xyz_m[..., 2].copy(),
+        intrinsics=intrinsics,
+        T_world_camera=T_world_camera,
+        timestamp_s=timestamp_s,
+        frame_id=frame_id if frame_id is not None else cloud.path.stem,
+        meta=meta,
+    )

@@ -1,0 +1,204 @@
+"""``sensor_msgs/Image`` and ``sensor_msgs/CameraInfo`` to numpy, without cv_bridge.
+
+One piece of code for the bag reader (rosbags messages) and the ROS node (rospy
+messages): every function takes the plain message fields (encoding, height, width,
+step, is_bigendian, data), so it does not care which library decoded the message.
+
+Supported encodings
+-------------------
+- color: ``rgb8``, ``bgr8``, ``rgba8``, ``bgra8`` -> (H, W, 3) uint8 RGB
+- depth: ``16UC1`` / ``mono16`` (millimetres), ``32FC1`` (metres) -> (H, W) float32 metres,
+  NaN where invalid (0, NaN or inf in the message)
+
+Every problem raises :class:`fallguard.errors.InputError` naming the topic/field.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from fallguard.errors import InputError
+from fallguard.frame import CameraIntrinsics
+
+#: Color encodings: channels per pixel and the RGB channel order within a pixel.
+COLOR_ENCODINGS: dict[str, tuple[int, tuple[int, int, int]]] = {
+    "rgb8": (3, (0, 1, 2)),
+    "bgr8": (3, (2, 1, 0)),
+    "rgba8": (4, (0, 1, 2)),
+    "bgra8": (4, (2, 1, 0)),
+}
+
+#: Depth encodings: element type and the factor from stored units to metres.
+DEPTH_ENCODINGS: dict[str, tuple[str, float]] = {
+    "16UC1": ("u2", 1e-3),  # millimetres (OpenNI / RealSense / Astra convention)
+    "mono16": ("u2", 1e-3),
+    "32FC1": ("f4", 1.0),  # metres
+}
+
+
+def _as_bytes(data: Any) -> np.ndarray:
+    """The message's data field as a flat uint8 array (no copy when possible)."""
+    if isinstance(data, np.ndarray):
+        return data.reshape(-1).view(np.uint8)
+    return np.frombuffer(memoryview(data), dtype=np.uint8)
+
+
+def _rows(
+    source: str, data: Any, height: int, width: int, step: int, bytes_per_pixel: int
+) -> np.ndarray:
+    """The image bytes as an (H, W * bytes_per_pixel) uint8 array, honouring ``step`` padding."""
+    if height <= 0 or width <= 0:
+        raise InputError(source, f"image size must be positive, got {width}x{height}")
+    row_bytes = width * bytes_per_pixel
+    if step < row_bytes:
+        raise InputError(source, f"step {step} is smaller than width*bytes_per_pixel = {row_bytes}")
+    buf = _as_bytes(data)
+    if buf.size < step * (height - 1) + row_bytes:
+        raise InputError(
+            source,
+            f"data has {buf.size} bytes, {width}x{height} with step {step} needs {step * height}",
+        )
+    if buf.size < step * height:  # last row unpadded: pad so the reshape works
+        buf = np.concatenate([buf, np.zeros(step * height - buf.size, np.uint8)])
+    return buf[: step * height].reshape(height, step)[:, :row_bytes]
+
+
+def image_to_rgb(
+    encoding: str,
+    height: int,
+    width: int,
+    step: int,
+    data: Any,
+    *,
+    source: str = "image",
+) -> np.ndarray:
+    """A color Image message's fields as an (H, W, 3) uint8 RGB array (a copy)."""
+    if encoding not in COLOR_ENCODINGS:
+        raise InputError(
+            source,
+            f"unsupported color encoding {encoding!r} (supported: {', '.join(COLOR_ENCODINGS)})",
+        )
+    channels, order = COLOR_ENCODINGS[encoding]
+    rows = _rows(source, data, height, width, step, channels)
+    pixels = rows.reshape(height, width, channels)
+    return np.ascontiguousarray(pixels[:, :, list(order)])
+
+
+def image_to_depth_m(
+    encoding: str,
+    height: int,
+    width: int,
+    step: int,
+    data: Any,
+    is_bigendian: bool | int = False,
+    *,
+    source: str = "depth",
+) -> np.ndarray:
+    """A depth Image message's fields as (H, W) float32 metres, NaN where invalid."""
+    if encoding not in DEPTH_ENCODINGS:
+        raise InputError(
+            source,
+            f"unsupported depth encoding {encoding!r} (supported: {', '.join(DEPTH_ENCODINGS)})",
+        )
+    kind, to_m = DEPTH_ENCODINGS[encoding]
+    dtype = np.dtype((">" if is_bigendian else "<") + kind)
+    rows = _rows(source, data, height, width, step, dtype.itemsize)
+    values = np.ascontiguousarray(rows).view(dtype).reshape(height, width)
+    depth_m = values.astype(np.float32) * np.float32(to_m)
+    depth_m[~np.isfinite(depth_m) | (depth_m <= 0)] = np.nan
+    return depth_m
+
+
+def encoding_kind(encoding: str) -> str | None:
+    """``"color"``, ``"depth"`` or None for an encoding this module cannot read."""
+    if encoding in COLOR_ENCODINGS:
+        return "color"
+    if encoding in DEPTH_ENCODINGS:
+        return "depth"
+    return None
+
+
+@dataclass(frozen=True)
+class ImageFields:
+    """The fields of a ``sensor_msgs/Image`` (without the header) for writing one."""
+
+    encoding: str
+    height: int
+    width: int
+    step: int
+    is_bigendian: int
+    data: np.ndarray  # flat uint8
+
+
+def rgb_to_image(rgb: np.ndarray, encoding: str = "rgb8") -> ImageFields:
+    """Encode an (H, W, 3) uint8 RGB array as Image fields (``rgb8`` or ``bgr8``)."""
+    if encoding not in ("rgb8", "bgr8"):
+        raise InputError("encoding", f"can only write rgb8 or bgr8, not {encoding!r}")
+    pixels = rgb if encoding == "rgb8" else rgb[:, :, ::-1]
+    h, w = rgb.shape[:2]
+    data = np.ascontiguousarray(pixels, dtype=np.uint8).reshape(-1)
+    return ImageFields(encoding, h, w, w * 3, 0, data)
+
+
+def depth_to_image(depth_m: np.ndarray, encoding: str = "16UC1") -> ImageFields:
+    """Encode (H, W) metres as Image fields: ``16UC1`` (mm, 0 = invalid) or ``32FC1`` (m, NaN)."""
+    h, w = depth_m.shape
+    if encoding == "16UC1":
+        mm = np.nan_to_num(np.asarray(depth_m, dtype=np.float64) * 1000.0, nan=0.0)
+        values = np.clip(np.round(mm), 0, np.iinfo(np.uint16).max).astype("<u2")
+    elif encoding == "32FC1":
+        values = np.asarray(depth_m, dtype="<f4")
+    else:
+        raise InputError("encoding", f"can only write 16UC1 or 32FC1, not {encoding!r}")
+    data = np.ascontiguousarray(values).reshape(-1).view(np.uint8)
+    return ImageFields(encoding, h, w, w * values.itemsize, 0, data)
+
+
+def intrinsics_from_camera_info(
+    K: Any,
+    width: int,
+    height: int,
+    D: Any = (),
+    *,
+    source: str = "camera_info",
+) -> CameraIntrinsics:
+    """:class:`CameraIntrinsics` from a CameraInfo's ``K`` (row-major 3x3), size and ``D``.
+
+    Raises InputError for an all-zero ``K`` (an uncalibrated camera publishes one).
+    """
+    k = np.asarray(K, dtype=np.float64).reshape(-1)
+    if k.size != 9:
+        raise InputError(source, f"K must have 9 elements, got {k.size}")
+    if not np.all(np.isfinite(k)) or k[0] <= 0 or k[4] <= 0:
+        raise InputError(source, "K has no positive focal length (uncalibrated camera?)")
+    if width <= 0 or height <= 0:
+        raise InputError(source, f"image size must be positive, got {width}x{height}")
+    d = tuple(float(x) for x in np.asarray(D, dtype=np.float64).reshape(-1))
+    return CameraIntrinsics(
+        fx_px=float(k[0]),
+        fy_px=float(k[4]),
+        cx_px=float(k[2]),
+        cy_px=float(k[5]),
+        width_px=int(width),
+        height_px=int(height),
+        distortion=d if any(d) else (),
+    )
+
+
+def camera_info_fields(intrinsics: CameraIntrinsics) -> dict[str, object]:
+    """The CameraInfo fields (K, P, R, D, size) of a rectified pinhole camera."""
+    fx, fy = intrinsics.fx_px, intrinsics.fy_px
+    cx, cy = intrinsics.cx_px, intrinsics.cy_px
+    d = list(intrinsics.distortion) or [0.0] * 5
+    return {
+        "height": intrinsics.height_px,
+        "width": intrinsics.width_px,
+        "distortion_model": "plumb_bob",
+        "D": np.asarray(d, dtype=np.float64),
+        "K": np.array([fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0]),
+        "R": np.array([1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]),
+        "P": np.array([fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0]),
+    }

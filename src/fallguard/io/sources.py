@@ -1,0 +1,104 @@
+"""Open any supported RGB-D input as a :class:`FrameSource`.
+
+Kinds, by what the path is:
+
+- a TUM sequence folder (``rgb.txt`` + ``depth.txt``)            -> ``tum``
+- a folder with ``NAME_color.png|jpg`` (+ ``NAME_depth.png``)     -> ``frame_folder``
+- one ``NAME_color.*`` (or ``NAME_depth.png``) file               -> ``rgbd_pair``
+- a ``.pcd`` file or a folder of ``.pcd`` files                  -> ``pcd``
+- a ROS bag (``.bag``, ``.db3``, ``.mcap`` or a ROS 2 bag folder)  -> ``rosbag``
+  (delegated to ``fallguard.io.rosbag.RosbagSource(path, camera=, depth_scale_m=)``)
+"""
+
+from __future__ import annotations
+
+import importlib
+from pathlib import Path
+
+from fallguard.errors import InputError
+from fallguard.io.base import FrameRecord, FrameSource, IndexedSource
+from fallguard.io.folder import COLOR_SUFFIXES, FrameFolderSource, PcdSource
+from fallguard.io.images import CameraLike
+from fallguard.io.tum import TumOptions, TumSource, is_tum_folder
+
+__all__ = ["FrameRecord", "FrameSource", "IndexedSource", "open_source"]
+
+ROSBAG_SUFFIXES = (".bag", ".db3", ".mcap")
+
+
+def _is_rosbag(path: Path) -> bool:
+    if path.is_file():
+        return path.suffix.lower() in ROSBAG_SUFFIXES
+    # A ROS 2 bag is a folder with metadata.yaml and its storage files.
+    return (path / "metadata.yaml").is_file() and any(
+        p.suffix.lower() in (".db3", ".mcap") for p in path.iterdir()
+    )
+
+
+def _open_rosbag(path: Path, camera: CameraLike | None, depth_scale_m: float | None) -> FrameSource:
+    # The ROS-bag reader is its own module (it pulls in `rosbags`); it plugs in here.
+    try:
+        module = importlib.import_module("fallguard.io.rosbag")
+    except ModuleNotFoundError as exc:
+        raise InputError(path, f"ROS bag reading is not available ({exc})") from None
+    return module.RosbagSource(path, camera=camera, depth_scale_m=depth_scale_m)
+
+
+def open_source(
+    path: str | Path,
+    camera: CameraLike | None = None,
+    depth_scale_m: float | None = None,
+    tum_options: TumOptions | None = None,
+) -> FrameSource:
+    """Detect the kind of ``path`` and open it.
+
+    Parameters
+    ----------
+    path : file or folder (see the module docstring for the kinds).
+    camera : intrinsics, a CameraFile or a camera file path; overrides any camera
+        file beside the data (needed for folders without one, e.g. pcl_floor, tum).
+    depth_scale_m : metres per depth-PNG unit; overrides the camera file's.
+    tum_options : association tolerances for TUM sequences.
+
+    Raises
+    ------
+    InputError
+        Missing path, empty folder, or nothing readable in it.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise InputError(path, "no such file or folder")
+    if path.is_dir():
+        if is_tum_folder(path):
+            return TumSource(path, camera, depth_scale_m, tum_options)
+        entries = list(path.iterdir())
+        if not entries:
+            raise InputError(path, "empty folder")
+        if _is_rosbag(path):
+            return _open_rosbag(path, camera, depth_scale_m)
+        stems = [p.stem.lower() for p in entries if p.is_file()]
+        if any(
+            s.endswith("_color") and p.suffix.lower() in COLOR_SUFFIXES
+            for s, p in zip(stems, [p for p in entries if p.is_file()], strict=True)
+        ):
+            return FrameFolderSource(path, camera, depth_scale_m)
+        if any(p.suffix.lower() == ".pcd" for p in entries):
+            return PcdSource(path, camera, depth_scale_m)
+        raise InputError(
+            path,
+            "no frames found (expected NAME_color.png + NAME_depth.png, *.pcd, "
+            "a TUM sequence or a ROS bag)",
+        )
+    suffix = path.suffix.lower()
+    if suffix == ".pcd":
+        return PcdSource(path, camera, depth_scale_m)
+    if suffix in ROSBAG_SUFFIXES:
+        return _open_rosbag(path, camera, depth_scale_m)
+    if suffix in COLOR_SUFFIXES:
+        stem = path.stem
+        for role in ("_color", "_depth", "_label"):
+            if stem.lower().endswith(role):
+                name = stem[: -len(role)]
+                return FrameFolderSource(path.parent, camera, depth_scale_m, only=name)
+        raise InputError(path, "a single image must be named NAME_color.png|jpg")
+    raise InputError(path, f"unknown kind of input '{suffix or path.name}'")

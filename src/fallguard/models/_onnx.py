@@ -1,0 +1,24 @@
+"""onnxruntime session creation with thread limits suited to a small robot CPU."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import onnxruntime as ort
+
+from fallguard.errors import InputError
+
+
+def make_session(path: Path, intra_op_threads: int) -> ort.InferenceSession:
+    """A CPU session on `path` with `intra_op_threads` worker threads (sequential graph)."""
+    opts = ort.SessionOptions()
+    opts.intra_op_num_threads = max(1, int(intra_op_threads))
+    opts.inter_op_num_threads = 1
+    opts.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+    opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    opts.log_severity_level = 3
+    try:
+        return ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+    except Exception as exc:  # onnxruntime raises its own untyped errors on bad files
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise InputError(path, f"not a loadable ONNX model ({first[:200]})") from exc

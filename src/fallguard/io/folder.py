@@ -97,7 +97,7 @@ class CameraChoice:
     """The camera of a source and where it came from (for ``describe``)."""
 
     intrinsics: CameraIntrinsics | None
-    depth_scale_m: float
+    depth_scale_m: float | None
     origin: str
     scale_origin: str
 
@@ -253,6 +253,7 @@ class PcdSource(IndexedSource):
         # PCD holds metres: a depth scale does not apply, and intrinsics are fitted per
         # file unless given (a camera file beside the clouds counts as given).
         self.camera = choose_camera(folder, camera, None, [], required=False)
+        self.camera.depth_scale_m = None
         self.camera.scale_origin = "not used (PCD holds metres)"
         if depth_scale_m is not None:
             self.camera.scale_origin += f"; --depth-scale {depth_scale_m} ignored"

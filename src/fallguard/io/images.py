@@ -152,7 +152,8 @@ def read_depth_png(path: str | Path, depth_scale_m: float = DEFAULT_DEPTH_SCALE_
         raise InputError(
             path, f"depth must be a 16-bit single-channel PNG, got {_describe_image(raw)}"
         )
-    depth = raw.astype(np.float32) * np.float32(scale)
+    # Multiply in float64 so that e.g. 750 units of 1 mm is the float32 nearest 0.75 m.
+    depth = (raw * scale).astype(np.float32)
     depth[raw == 0] = np.nan
     return depth
 

@@ -7,23 +7,25 @@ Kinds, by what the path is:
 - one ``NAME_color.*`` (or ``NAME_depth.png``) file               -> ``rgbd_pair``
 - a ``.pcd`` file or a folder of ``.pcd`` files                  -> ``pcd``
 - a ROS bag (``.bag``, ``.db3``, ``.mcap`` or a ROS 2 bag folder)  -> ``rosbag``
-  (delegated to ``fallguard.io.rosbag.RosbagSource(path, camera=, depth_scale_m=)``)
+  (delegated to ``fallguard.io.rosbag.RosbagSource(path, camera=intrinsics)``)
 """
 
 from __future__ import annotations
 
 import importlib
+import logging
 from pathlib import Path
 
 from fallguard.errors import InputError
 from fallguard.io.base import FrameRecord, FrameSource, IndexedSource
 from fallguard.io.folder import COLOR_SUFFIXES, FrameFolderSource, PcdSource
-from fallguard.io.images import CameraLike
+from fallguard.io.images import CameraLike, resolve_camera
 from fallguard.io.tum import TumOptions, TumSource, is_tum_folder
 
 __all__ = ["FrameRecord", "FrameSource", "IndexedSource", "open_source"]
 
 ROSBAG_SUFFIXES = (".bag", ".db3", ".mcap")
+log = logging.getLogger(__name__)
 
 
 def _is_rosbag(path: Path) -> bool:
@@ -37,11 +39,16 @@ def _is_rosbag(path: Path) -> bool:
 
 def _open_rosbag(path: Path, camera: CameraLike | None, depth_scale_m: float | None) -> FrameSource:
     # The ROS-bag reader is its own module (it pulls in `rosbags`); it plugs in here.
+    # Bags carry their depth unit in the image encoding (16UC1 mm, 32FC1 m), so a
+    # depth scale does not apply.
     try:
         module = importlib.import_module("fallguard.io.rosbag")
     except ModuleNotFoundError as exc:
         raise InputError(path, f"ROS bag reading is not available ({exc})") from None
-    return module.RosbagSource(path, camera=camera, depth_scale_m=depth_scale_m)
+    if depth_scale_m is not None:
+        log.warning("%s: depth scale %s ignored (bags state their depth unit)", path, depth_scale_m)
+    intrinsics = resolve_camera(camera).intrinsics if camera is not None else None
+    return module.RosbagSource(path, camera=intrinsics)
 
 
 def open_source(

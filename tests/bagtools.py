@@ -1,0 +1,246 @@
+"""Write small ROS 1 / ROS 2 bags with rosbags' own writers, for the reader tests.
+
+A robot drives along x while turning; TF has ``map -> odom`` (a slow drift),
+``odom -> base_footprint`` (the motion, sampled at ``tf_rate_hz``) and a static
+``base_footprint -> head_link -> camera_optical`` chain. Images come at their own
+stamps, between the TF samples, so the reader must interpolate.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from fallguard.frame import CameraIntrinsics
+from fallguard.geometry import pixel_grid
+from fallguard.io.ros_image import camera_info_fields, depth_to_image, rgb_to_image
+from fallguard.io.tf_tree import transform_matrix
+
+CAMERA = CameraIntrinsics(80.0, 80.0, 39.5, 29.5, 80, 60)
+# base_footprint -> head_link -> camera optical: 1.1 m up, pitched 30 deg down.
+T_BASE_HEAD = transform_matrix(
+    [0.1, 0.0, 1.1], Rotation.from_euler("y", 30, degrees=True).as_quat()
+)
+T_HEAD_OPTICAL = transform_matrix([0.05, 0.0, 0.0], [-0.5, 0.5, -0.5, 0.5])  # x fwd -> z fwd
+T0_S = 1_700_000_000.0
+
+
+def T_map_odom(t_s: float) -> np.ndarray:
+    """A slow drift of odometry against the map."""
+    dt = t_s - T0_S
+    return transform_matrix(
+        [0.5 + 0.01 * dt, -0.2, 0.0],
+        Rotation.from_euler("z", 10 + 0.5 * dt, degrees=True).as_quat(),
+    )
+
+
+def T_odom_base(t_s: float) -> np.ndarray:
+    """The robot drives at 0.3 m/s along x and turns at 20 deg/s."""
+    dt = t_s - T0_S
+    return transform_matrix(
+        [0.3 * dt, 0.0, 0.0], Rotation.from_euler("z", 20 * dt, degrees=True).as_quat()
+    )
+
+
+def T_world_camera(t_s: float) -> np.ndarray:
+    return T_map_odom(t_s) @ T_odom_base(t_s) @ T_BASE_HEAD @ T_HEAD_OPTICAL
+
+
+def floor_depth_m(T_world_cam: np.ndarray, camera: CameraIntrinsics = CAMERA) -> np.ndarray:
+    """Depth image (float32 m, NaN where no floor) of the z=0 floor seen from a pose."""
+    u, v = pixel_grid(camera.height_px, camera.width_px)
+    rays = np.stack(
+        [(u - camera.cx_px) / camera.fx_px, (v - camera.cy_px) / camera.fy_px, np.ones_like(u)], -1
+    )
+    rays_world = rays @ T_world_cam[:3, :3].T
+    height = T_world_cam[2, 3]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = -height / rays_world[..., 2]  # ray parameter = depth, as the ray has z_cam = 1
+    z[(z <= 0) | (z > 8.0)] = np.nan
+    return z.astype(np.float32)
+
+
+@dataclass
+class BagSpec:
+    """What to write; ``image_times_s`` are the color stamps, depth is offset by ``depth_dt_s``."""
+
+    image_times_s: list[float]
+    color_encoding: str = "rgb8"
+    depth_encoding: str = "16UC1"
+    depth_dt_s: float = 0.004
+    tf_rate_hz: float = 10.0
+    color_topic: str = "/camera/color/image_raw"
+    depth_topic: str = "/camera/aligned_depth_to_color/image_raw"
+    info_topic: str = "/camera/color/camera_info"
+    camera_frame: str = "camera_optical"
+    extra_image_topics: dict[str, str] = field(default_factory=dict)  # topic -> encoding
+    with_info: bool = True
+    bad_color_at: int | None = None  # index of a color message with a wrong size
+
+
+def color_image(i: int, camera: CameraIntrinsics = CAMERA) -> np.ndarray:
+    """A color image whose pixels encode its index and position (to check channel order)."""
+    u, v = pixel_grid(camera.height_px, camera.width_px)
+    rgb = np.stack([u * 3 % 256, v * 4 % 256, np.full_like(u, (i * 17) % 256)], -1)
+    return rgb.astype(np.uint8)
+
+
+def _stamp(typestore, t_s: float):
+    ns = round(t_s * 1e9)
+    return typestore.types["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9)
+
+
+def _header(typestore, t_s: float, frame_id: str):
+    Header = typestore.types["std_msgs/msg/Header"]
+    if "seq" in Header.__dataclass_fields__:
+        return Header(seq=0, stamp=_stamp(typestore, t_s), frame_id=frame_id)
+    return Header(stamp=_stamp(typestore, t_s), frame_id=frame_id)
+
+
+def _image(typestore, t_s, frame_id, fields):
+    return typestore.types["sensor_msgs/msg/Image"](
+        header=_header(typestore, t_s, frame_id),
+        height=fields.height,
+        width=fields.width,
+        encoding=fields.encoding,
+        is_bigendian=fields.is_bigendian,
+        step=fields.step,
+        data=fields.data,
+    )
+
+
+def _camera_info(typestore, t_s, frame_id, ros1: bool):
+    f = camera_info_fields(CAMERA)
+    roi = typestore.types["sensor_msgs/msg/RegionOfInterest"](
+        x_offset=0, y_offset=0, height=0, width=0, do_rectify=False
+    )
+    names = {k: (k if ros1 else k.lower()) for k in ("D", "K", "R", "P")}
+    return typestore.types["sensor_msgs/msg/CameraInfo"](
+        header=_header(typestore, t_s, frame_id),
+        height=f["height"],
+        width=f["width"],
+        distortion_model=f["distortion_model"],
+        **{names[k]: f[k] for k in ("D", "K", "R", "P")},
+        binning_x=0,
+        binning_y=0,
+        roi=roi,
+    )
+
+
+def _tf_message(typestore, items):
+    """items: (t_s, parent, child, T 4x4)."""
+    ts = typestore.types
+    transforms = []
+    for t_s, parent, child, T in items:
+        q = Rotation.from_matrix(T[:3, :3]).as_quat()
+        transforms.append(
+            ts["geometry_msgs/msg/TransformStamped"](
+                header=_header(typestore, t_s, parent),
+                child_frame_id=child,
+                transform=ts["geometry_msgs/msg/Transform"](
+                    translation=ts["geometry_msgs/msg/Vector3"](x=T[0, 3], y=T[1, 3], z=T[2, 3]),
+                    rotation=ts["geometry_msgs/msg/Quaternion"](x=q[0], y=q[1], z=q[2], w=q[3]),
+                ),
+            )
+        )
+    return ts["tf2_msgs/msg/TFMessage"](transforms=transforms)
+
+
+def write_bag(path: Path, spec: BagSpec, fmt: str = "ros1") -> Path:
+    """Write a bag: ``fmt`` is ``ros1`` (.bag), ``ros2-sqlite3`` or ``ros2-mcap`` (folders)."""
+    from rosbags.rosbag1 import Writer as Writer1
+    from rosbags.rosbag2 import StoragePlugin
+    from rosbags.rosbag2 import Writer as Writer2
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    ros1 = fmt == "ros1"
+    typestore = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
+    if "tf2_msgs/msg/TFMessage" not in typestore.types:
+        typestore.register(
+            get_types_from_msg(
+                "geometry_msgs/TransformStamped[] transforms", "tf2_msgs/msg/TFMessage"
+            )
+        )
+    if ros1:
+        writer = Writer1(path)
+        serialize = typestore.serialize_ros1
+    else:
+        plugin = StoragePlugin.MCAP if fmt == "ros2-mcap" else StoragePlugin.SQLITE3
+        writer = Writer2(path, version=9, storage_plugin=plugin)
+        serialize = typestore.serialize_cdr
+    messages: list[tuple[int, str, object, str]] = []  # (ns, topic, msg, type)
+
+    def put(t_s, topic, msg, msgtype):
+        messages.append((round(t_s * 1e9), topic, msg, msgtype))
+
+    times = spec.image_times_s
+    start, end = min(times) - 0.2, max(times) + 0.2
+    put(
+        start,
+        "/tf_static",
+        _tf_message(
+            typestore,
+            [
+                (start, "base_footprint", "head_link", T_BASE_HEAD),
+                (start, "head_link", spec.camera_frame, T_HEAD_OPTICAL),
+            ],
+        ),
+        "tf2_msgs/msg/TFMessage",
+    )
+    for t_s in np.arange(start, end, 1.0 / spec.tf_rate_hz):
+        put(
+            t_s,
+            "/tf",
+            _tf_message(
+                typestore,
+                [
+                    (t_s, "map", "odom", T_map_odom(t_s)),
+                    (t_s, "odom", "base_footprint", T_odom_base(t_s)),
+                ],
+            ),
+            "tf2_msgs/msg/TFMessage",
+        )
+    for i, t_s in enumerate(times):
+        fields = rgb_to_image(color_image(i), spec.color_encoding)
+        if spec.bad_color_at == i:
+            fields = type(fields)(**{**fields.__dict__, "data": fields.data[:-7]})
+        put(
+            t_s,
+            spec.color_topic,
+            _image(typestore, t_s, spec.camera_frame, fields),
+            "sensor_msgs/msg/Image",
+        )
+        td = t_s + spec.depth_dt_s
+        dfields = depth_to_image(floor_depth_m(T_world_camera(td)), spec.depth_encoding)
+        put(
+            td,
+            spec.depth_topic,
+            _image(typestore, td, spec.camera_frame, dfields),
+            "sensor_msgs/msg/Image",
+        )
+        if spec.with_info:
+            put(
+                t_s,
+                spec.info_topic,
+                _camera_info(typestore, t_s, spec.camera_frame, ros1),
+                "sensor_msgs/msg/CameraInfo",
+            )
+        for topic, enc in spec.extra_image_topics.items():
+            f = (
+                rgb_to_image(color_image(i), enc)
+                if enc in ("rgb8", "bgr8")
+                else depth_to_image(floor_depth_m(T_world_camera(t_s)), enc)
+            )
+            put(t_s, topic, _image(typestore, t_s, spec.camera_frame, f), "sensor_msgs/msg/Image")
+    messages.sort(key=lambda m: m[0])
+    with writer:
+        conns = {}
+        for _, topic, _, msgtype in messages:
+            if topic not in conns:
+                conns[topic] = writer.add_connection(topic, msgtype, typestore=typestore)
+        for ns, topic, msg, msgtype in messages:
+            writer.write(conns[topic], ns, serialize(msg, msgtype))
+    return path

@@ -1,0 +1,78 @@
+"""Image / CameraInfo conversion shared by the bag reader and the ROS node."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fallguard.errors import InputError
+from fallguard.frame import CameraIntrinsics
+from fallguard.io.ros_image import (
+    camera_info_fields,
+    depth_to_image,
+    image_to_depth_m,
+    image_to_rgb,
+    intrinsics_from_camera_info,
+    rgb_to_image,
+)
+
+RNG = np.random.default_rng(3)
+RGB = RNG.integers(0, 256, (5, 7, 3), dtype=np.uint8)
+
+
+@pytest.mark.parametrize("encoding", ["rgb8", "bgr8"])
+def test_color_round_trip(encoding):
+    f = rgb_to_image(RGB, encoding)
+    out = image_to_rgb(f.encoding, f.height, f.width, f.step, bytes(f.data))
+    np.testing.assert_array_equal(out, RGB)
+
+
+def test_bgr8_bytes_are_in_bgr_order_and_row_padding_is_ignored():
+    step = 7 * 3 + 5  # padded rows
+    buf = np.zeros((5, step), np.uint8)
+    buf[:, : 7 * 3] = RGB[:, :, ::-1].reshape(5, -1)
+    buf[:, 7 * 3 :] = 255
+    np.testing.assert_array_equal(image_to_rgb("bgr8", 5, 7, step, buf.tobytes()), RGB)
+    rgba = np.concatenate([RGB, np.full((5, 7, 1), 9, np.uint8)], -1)
+    np.testing.assert_array_equal(image_to_rgb("rgba8", 5, 7, 28, rgba.tobytes()), RGB)
+
+
+def test_depth_16uc1_mm_and_32fc1_m_and_big_endian():
+    mm = np.array([[0, 1000, 65535], [1234, 1, 2]], dtype="<u2")
+    out = image_to_depth_m("16UC1", 2, 3, 6, mm.tobytes())
+    assert (
+        np.isnan(out[0, 0])
+        and out[0, 1] == pytest.approx(1.0)
+        and out[1, 0] == pytest.approx(1.234)
+    )
+    big = image_to_depth_m("16UC1", 2, 3, 6, mm.astype(">u2").tobytes(), True)
+    np.testing.assert_array_equal(np.isnan(big), np.isnan(out))
+    np.testing.assert_allclose(big, out, equal_nan=True)
+    m = np.array([[np.nan, 1.5, np.inf], [0.0, -1.0, 2.25]], dtype="<f4")
+    out = image_to_depth_m("32FC1", 2, 3, 12, m.tobytes())
+    assert np.isnan(out).tolist() == [[True, False, True], [True, True, False]]
+    assert out[1, 2] == pytest.approx(2.25)
+    d = np.array([[0.5, np.nan]], np.float32)
+    for enc in ("16UC1", "32FC1"):
+        f = depth_to_image(d, enc)
+        back = image_to_depth_m(f.encoding, f.height, f.width, f.step, f.data)
+        np.testing.assert_allclose(back, d, equal_nan=True)
+
+
+def test_errors_name_the_source_and_the_problem():
+    with pytest.raises(InputError, match=r"^/cam/image: unsupported color encoding 'yuv422'"):
+        image_to_rgb("yuv422", 5, 7, 14, bytes(70), source="/cam/image")
+    with pytest.raises(InputError, match="unsupported depth encoding '8UC1'"):
+        image_to_depth_m("8UC1", 5, 7, 7, bytes(35))
+    with pytest.raises(InputError, match="data has 100 bytes"):
+        image_to_rgb("rgb8", 5, 7, 21, bytes(100))
+    with pytest.raises(InputError, match="step 20 is smaller"):
+        image_to_rgb("rgb8", 5, 7, 20, bytes(105))
+    with pytest.raises(InputError, match="positive focal length"):
+        intrinsics_from_camera_info([0.0] * 9, 640, 480)
+
+
+def test_camera_info_round_trip():
+    cam = CameraIntrinsics(525.0, 526.0, 319.5, 239.5, 640, 480)
+    f = camera_info_fields(cam)
+    assert intrinsics_from_camera_info(f["K"], f["width"], f["height"], f["D"]) == cam

@@ -1,0 +1,190 @@
+"""Name depth objects with an ImageNet classifier (paper: "Obstacle classification").
+
+Each depth object is cut from the color image with a region ``crop_scale`` (3) times its
+pixel box, about the box centre and clamped to the image: the paper found that tight
+crops classify badly, the context helps. Optionally the region is made square first
+(side = the larger side) so the classifier's resize to its square input does not
+squash the object. All crops go to the classifier in one batch.
+
+The name is decided by *category*, not by the single top label: the top-k
+probabilities are summed per ontology category (the five cat breeds share a cat's
+probability; a shoe may be "running shoe" 0.3 and "Loafer" 0.25), the best category
+wins, and the label is that category's most probable label. ``score`` is the summed
+probability of the winning category.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from fallguard.depth.types import DepthObject
+from fallguard.hazards.ontology import OTHER, category_of
+from fallguard.models.types import Classification
+
+UNNAMED = "unknown object"
+
+
+class BatchClassifier(Protocol):
+    """What naming needs of a classifier (``fallguard.models`` provides it)."""
+
+    def classify_batch(
+        self, crops: Sequence[np.ndarray], top_k: int = 5
+    ) -> list[list[Classification]]: ...
+
+
+@dataclass
+class NamingConfig:
+    """Parameters of depth-object naming.
+
+    Attributes
+    ----------
+    crop_scale : float
+        Crop side over box side (3.0: the paper's region three times the object).
+    square_crop : bool
+        Expand the region to a square before clamping.
+    top_k : int
+        Labels kept per object.
+    max_objects : int
+        At most this many objects are classified per frame (nearest first); the rest
+        stay unnamed (category ``other``) with a note.
+    min_crop_px : int
+        A crop side never smaller than this (tiny far objects).
+    """
+
+    crop_scale: float = 3.0
+    square_crop: bool = True
+    top_k: int = 5
+    max_objects: int = 5
+    min_crop_px: int = 32
+
+
+@dataclass
+class NamedDepthObject:
+    """A depth object with its classifier labels.
+
+    Attributes
+    ----------
+    obj : DepthObject
+    labels : list of Classification
+        Top-k, best first; empty when not classified.
+    label : str
+        The chosen name (see module doc), or ``"unknown object"``.
+    category : str
+    score : float
+        Summed top-k probability of ``category`` (0 when not classified).
+    crop_px : (x0, y0, x1, y1) or None
+        The classified region, exclusive end.
+    note : str
+    """
+
+    obj: DepthObject
+    labels: list[Classification] = field(default_factory=list)
+    label: str = UNNAMED
+    category: str = OTHER
+    score: float = 0.0
+    crop_px: tuple[int, int, int, int] | None = None
+    note: str = ""
+
+
+def crop_region(
+    bbox_px: tuple[float, float, float, float],
+    image_shape: tuple[int, int],
+    scale: float,
+    square: bool = True,
+    min_side_px: int = 1,
+) -> tuple[int, int, int, int]:
+    """Region ``scale`` times a box about its centre, clamped to the image.
+
+    Parameters
+    ----------
+    bbox_px : (x0, y0, x1, y1), exclusive end, pixels
+    image_shape : (H, W)
+
+    Returns
+    -------
+    (x0, y0, x1, y1) : ints, exclusive end, 0 <= x0 < x1 <= W, 0 <= y0 < y1 <= H
+    """
+    h, w = image_shape
+    x0, y0, x1, y1 = (float(v) for v in bbox_px)
+    cx, cy = 0.5 * (x0 + x1), 0.5 * (y0 + y1)
+    bw, bh = (x1 - x0) * scale, (y1 - y0) * scale
+    if square:
+        bw = bh = max(bw, bh)
+    bw, bh = max(bw, min_side_px), max(bh, min_side_px)
+    rx0 = int(np.clip(round(cx - 0.5 * bw), 0, w - 1))
+    ry0 = int(np.clip(round(cy - 0.5 * bh), 0, h - 1))
+    rx1 = int(np.clip(round(cx + 0.5 * bw), rx0 + 1, w))
+    ry1 = int(np.clip(round(cy + 0.5 * bh), ry0 + 1, h))
+    return rx0, ry0, rx1, ry1
+
+
+def choose_name(labels: Sequence[Classification]) -> tuple[str, str, float]:
+    """(label, category, summed probability) by the per-category vote of the module doc."""
+    if not labels:
+        return UNNAMED, OTHER, 0.0
+    totals: dict[str, float] = {}
+    best_label: dict[str, tuple[float, str]] = {}
+    for c in labels:
+        cat = category_of(c.wordnet_id) if c.wordnet_id else category_of(c.label)
+        totals[cat] = totals.get(cat, 0.0) + float(c.probability)
+        if cat not in best_label or c.probability > best_label[cat][0]:
+            best_label[cat] = (float(c.probability), c.label)
+    # Highest total; ties: the category of the better single label.
+    cat = max(totals, key=lambda k: (totals[k], best_label[k][0]))
+    return best_label[cat][1], cat, totals[cat]
+
+
+def name_depth_objects(
+    color: np.ndarray,
+    objects: Sequence[DepthObject],
+    classifier: BatchClassifier | None,
+    config: NamingConfig,
+) -> list[NamedDepthObject]:
+    """Classify up to ``max_objects`` depth objects (nearest first) in one batch.
+
+    Parameters
+    ----------
+    color : ndarray, shape (H, W, 3), uint8 RGB
+    objects : DepthObjects (any order; output keeps it)
+    classifier : BatchClassifier or None (None: all unnamed)
+
+    Returns
+    -------
+    list of NamedDepthObject, one per input object, same order.
+    """
+    named = [NamedDepthObject(obj=o) for o in objects]
+    if not named:
+        return named
+    if classifier is None:
+        for n in named:
+            n.note = "no classifier"
+        return named
+    order = sorted(
+        range(len(objects)), key=lambda i: float(np.linalg.norm(objects[i].centroid_camera_m))
+    )
+    chosen = order[: max(0, config.max_objects)]
+    for i in order[len(chosen) :]:
+        named[i].note = f"not classified (more than {config.max_objects} depth objects)"
+    if not chosen:
+        return named
+    crops = []
+    for i in chosen:
+        region = crop_region(
+            objects[i].bbox_px,
+            color.shape[:2],
+            config.crop_scale,
+            config.square_crop,
+            config.min_crop_px,
+        )
+        named[i].crop_px = region
+        x0, y0, x1, y1 = region
+        crops.append(np.ascontiguousarray(color[y0:y1, x0:x1]))
+    results = classifier.classify_batch(crops, top_k=config.top_k)
+    for i, labels in zip(chosen, results, strict=True):
+        named[i].labels = list(labels)
+        named[i].label, named[i].category, named[i].score = choose_name(labels)
+    return named

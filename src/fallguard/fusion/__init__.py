@@ -1,0 +1,1 @@
+"""Fusion of the RGB and depth paths into physical objects."""

@@ -1,0 +1,189 @@
+"""Naming depth objects (3x crops, category vote) and fusing the two paths."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import pytest
+
+from fallguard.depth.naming import (
+    NamedDepthObject,
+    NamingConfig,
+    choose_name,
+    crop_region,
+    name_depth_objects,
+)
+from fallguard.depth.types import DepthObject
+from fallguard.fusion.fuse import FusionConfig, box_iou, box_overlap_min, fuse
+from fallguard.models.types import Classification, Detection2D
+from fallguard.rgb.localize import LocalizedDetection
+
+TABBY = Classification("tabby", "n02123045", 0.30, 281)
+TIGER_CAT = Classification("tiger cat", "n02123159", 0.25, 282)
+SHOE = Classification("running shoe", "n04120489", 0.40, 770)
+CARTON = Classification("carton", "n02971356", 0.20, 478)
+
+
+def _obj(bbox, centroid, n_points=500, bottom=0.0, top=0.2, oid=1) -> DepthObject:
+    mask = np.zeros((480, 640), dtype=bool)
+    x0, y0, x1, y1 = bbox
+    mask[y0:y1, x0:x1] = True
+    return DepthObject(
+        mask=mask,
+        bbox_px=bbox,
+        centroid_camera_m=np.asarray(centroid, dtype=np.float64),
+        centroid_world_m=None,
+        extent_m=np.array([0.3, 0.2, top - bottom]),
+        top_height_m=top,
+        bottom_height_m=bottom,
+        footprint_area_m2=0.06,
+        n_points=n_points,
+        mean_color=np.array([100, 100, 100], dtype=np.uint8),
+        id=oid,
+    )
+
+
+def test_crop_region_three_times_the_box_clamped() -> None:
+    assert crop_region((100, 100, 120, 140), (480, 640), 3.0, square=False) == (80, 60, 140, 180)
+    # square: side 3 * max(20, 40) = 120 about the centre (110, 120)
+    assert crop_region((100, 100, 120, 140), (480, 640), 3.0, square=True) == (50, 60, 170, 180)
+    # clamped at the image corner
+    assert crop_region((0, 0, 40, 40), (480, 640), 3.0) == (0, 0, 80, 80)
+    assert crop_region((620, 460, 640, 480), (480, 640), 3.0) == (600, 440, 640, 480)
+
+
+def test_choose_name_votes_by_category() -> None:
+    # A shoe has the best single label, but the two cat breeds together outweigh it.
+    label, cat, score = choose_name([SHOE, TABBY, TIGER_CAT, CARTON])
+    assert (label, cat) == ("tabby", "animal")
+    assert score == pytest.approx(0.55)
+    assert choose_name([]) == ("unknown object", "other", 0.0)
+
+
+class _RecordingClassifier:
+    """A classifier double for the pure naming stage: records crops, answers by width."""
+
+    def __init__(self) -> None:
+        self.calls: list[list[tuple[int, ...]]] = []
+
+    def classify_batch(
+        self, crops: Sequence[np.ndarray], top_k: int = 5
+    ) -> list[list[Classification]]:
+        self.calls.append([c.shape for c in crops])
+        return [[SHOE, CARTON][:top_k] if c.shape[1] < 100 else [TABBY][:top_k] for c in crops]
+
+
+def test_name_depth_objects_one_batch_nearest_first_and_limit() -> None:
+    color = np.zeros((480, 640, 3), dtype=np.uint8)
+    objs = [
+        _obj((300, 300, 320, 320), [0.0, 0.5, 3.0], oid=1),  # far, small
+        _obj((100, 100, 160, 160), [0.0, 0.5, 1.0], oid=2),  # near, big
+        _obj((500, 300, 510, 310), [0.0, 0.5, 4.0], oid=3),  # farthest
+    ]
+    clf = _RecordingClassifier()
+    named = name_depth_objects(color, objs, clf, NamingConfig(max_objects=2, top_k=2))
+    assert len(clf.calls) == 1  # one batch
+    # nearest first: object 2 (crop 180 x 180), then object 1 (60 x 60)
+    assert clf.calls[0] == [(180, 180, 3), (60, 60, 3)]
+    assert [n.obj.id for n in named] == [1, 2, 3]  # output keeps the input order
+    assert (named[1].label, named[1].category) == ("tabby", "animal")
+    assert (named[0].label, named[0].category) == ("running shoe", "footwear")
+    assert named[2].labels == [] and named[2].category == "other"
+    assert "more than 2" in named[2].note
+
+
+def test_no_classifier_leaves_objects_unnamed() -> None:
+    color = np.zeros((480, 640, 3), dtype=np.uint8)
+    named = name_depth_objects(color, [_obj((0, 0, 10, 10), [0, 0, 1])], None, NamingConfig())
+    assert named[0].label == "unknown object" and named[0].note == "no classifier"
+
+
+def _loc(box, pos, name="cat", score=0.8) -> LocalizedDetection:
+    det = Detection2D(box, 15 if name == "cat" else 73, name, score)
+    return LocalizedDetection(
+        det,
+        None if pos is None else np.asarray(pos, dtype=np.float64),
+        None,
+        "histogram",
+        100,
+        False,
+        bottom_height_m=0.0,
+        top_height_m=0.25,
+        size_m=np.array([0.3, 0.25, 0.1]),
+    )
+
+
+def _named(obj: DepthObject, labels: list[Classification]) -> NamedDepthObject:
+    label, cat, score = choose_name(labels)
+    return NamedDepthObject(obj, labels, label, cat, score)
+
+
+def test_box_overlaps() -> None:
+    assert box_iou((0, 0, 10, 10), (5, 0, 15, 10)) == pytest.approx(50 / 150)
+    assert box_overlap_min((0, 0, 10, 10), (2, 2, 6, 6)) == pytest.approx(1.0)
+    assert box_overlap_min((0, 0, 10, 10), (20, 20, 30, 30)) == 0.0
+
+
+def test_fusion_merges_same_object_and_keeps_both_positions() -> None:
+    rgb = _loc((100, 100, 200, 200), [0.0, 0.3, 2.0])
+    dep = _named(_obj((110, 120, 190, 195), [0.02, 0.32, 2.1]), [TABBY, TIGER_CAT])
+    fused = fuse([rgb], [dep])
+    assert len(fused) == 1
+    f = fused[0]
+    assert f.sources == ("rgb", "depth")
+    assert f.label == "cat" and f.category == "animal"
+    assert "agree on animal" in f.label_rule
+    assert f.score == pytest.approx(0.8)
+    assert f.position_camera_m == pytest.approx([0.02, 0.32, 2.1])  # the depth centroid
+    assert f.rgb_position_camera_m == pytest.approx([0.0, 0.3, 2.0])
+    assert f.bbox_px == (100.0, 100.0, 200.0, 200.0)
+    assert f.mask is not None and f.mask.sum() == 80 * 75
+
+
+def test_fusion_keeps_apart_far_objects_and_disjoint_boxes() -> None:
+    rgb = _loc((100, 100, 200, 200), [0.0, 0.3, 2.0])
+    behind = _named(_obj((110, 120, 190, 195), [0.0, 0.3, 2.6]), [SHOE])  # 0.6 m behind
+    aside = _named(_obj((300, 120, 360, 195), [0.5, 0.3, 2.0]), [SHOE])
+    fused = fuse([rgb], [behind, aside])
+    assert [f.sources for f in fused] == [("rgb",), ("depth",), ("depth",)]
+    assert fused[1].label == "running shoe" and fused[1].category == "footwear"
+    assert [f.id for f in fused] == [1, 2, 3]
+
+
+def test_fusion_label_conflict_higher_confidence_wins() -> None:
+    rgb = _loc((100, 100, 200, 200), [0.0, 0.3, 2.0], name="cat", score=0.40)
+    dep = _named(
+        _obj((110, 120, 190, 195), [0.0, 0.3, 2.05]), [Classification("sandal", "n04133789", 0.9)]
+    )
+    f = fuse([rgb], [dep])[0]
+    assert (f.label, f.category) == ("sandal", "footwear")
+    assert "classifier 'sandal' footwear 0.90 > detector 'cat' 0.40" in f.label_rule
+    # The detector wins when it is the more confident one.
+    f2 = fuse([rgb], [dep], FusionConfig(classifier_weight=0.4))[0]
+    assert (f2.label, f2.category) == ("cat", "animal")
+
+
+def test_fusion_absorbs_two_depth_pieces_of_one_object() -> None:
+    rgb = _loc((100, 100, 200, 200), [0.0, 0.3, 2.0])
+    a = _named(_obj((105, 100, 150, 190), [-0.05, 0.3, 2.0], n_points=300), [TABBY])
+    b = _named(_obj((150, 100, 195, 190), [0.05, 0.3, 2.0], n_points=100, oid=2), [SHOE])
+    fused = fuse([rgb], [a, b])
+    assert len(fused) == 1 and len(fused[0].depth) == 2
+    assert fused[0].position_camera_m == pytest.approx([-0.025, 0.3, 2.0])  # point-weighted
+
+
+def test_fusion_without_3d_uses_the_box_alone() -> None:
+    rgb = _loc((100, 100, 200, 200), None)
+    inside = _named(_obj((110, 110, 190, 190), [0.0, 0.3, 2.0]), [TABBY])
+    assert len(fuse([rgb], [inside])) == 1
+    partial = _named(_obj((170, 110, 260, 190), [0.0, 0.3, 2.0]), [TABBY])  # 30/90 inside
+    assert len(fuse([rgb], [partial])) == 2
+
+
+def test_cross_class_duplicates_are_reduced_to_the_best() -> None:
+    cat = _loc((100, 100, 200, 200), [0.0, 0.3, 2.0], "cat", 0.8)
+    dog = _loc((102, 101, 201, 199), [0.0, 0.3, 2.0], "dog", 0.4)
+    fused = fuse([dog, cat], [])
+    assert len(fused) == 1 and fused[0].label == "cat"
+    assert fused[0].duplicates[0].detection.class_name == "dog"

@@ -9,7 +9,7 @@ from pypcd4 import Encoding, PointCloud
 from fallguard.errors import InputError
 from fallguard.frame import CameraIntrinsics
 from fallguard.geometry import backproject
-from fallguard.io.pcd import fit_intrinsics, pcd_to_frame, read_pcd, unpack_rgb
+from fallguard.io.pcd import fit_intrinsics, pcd_to_frame, project_to_image, read_pcd, unpack_rgb
 
 K = CameraIntrinsics(60.0, 61.0, 20.5, 14.0, 40, 30)
 
@@ -142,3 +142,25 @@ def test_pcd_without_color(tmp_path):
     f = pcd_to_frame(tmp_path / "x.pcd")
     assert f.meta["color_missing"] is True and not f.color.any()
     assert f.intrinsics.fx_px == pytest.approx(60.0, abs=1e-3)
+
+
+def test_unorganized_cloud_projected_with_camera(tmp_path):
+    depth, rgb = _scene(4)
+    path = _save(tmp_path / "u.pcd", depth, rgb, field="rgba", organized=False)
+    with pytest.raises(InputError, match="not organized"):
+        pcd_to_frame(path)  # no camera: nothing to project with
+    f = pcd_to_frame(path, K)
+    assert f.meta["projected"] is True
+    assert np.array_equal(np.isnan(f.depth_m), np.isnan(depth))
+    assert np.allclose(f.depth_m, depth, equal_nan=True, atol=1e-6)
+    valid = np.isfinite(depth)
+    assert np.array_equal(f.color[valid], rgb[valid])
+
+
+def test_projection_keeps_the_nearest_point():
+    pts = np.array([[0.0, 0.0, 2.0], [0.0, 0.0, 1.0], [0.0, 0.0, 3.0], [9.0, 0.0, 1.0]])
+    colors = np.array([[1, 1, 1], [2, 2, 2], [3, 3, 3], [4, 4, 4]], np.uint8)
+    depth, color = project_to_image(pts, colors, K)
+    v, u = round(K.cy_px), round(K.cx_px)
+    assert depth[v, u] == 1.0 and color[v, u].tolist() == [2, 2, 2]
+    assert np.isfinite(depth).sum() == 1  # the point at x = 9 m falls outside the image

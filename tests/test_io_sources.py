@@ -113,6 +113,8 @@ def test_color_only_frames(tmp_path):
     src = open_source(tmp_path)
     assert src.describe()["color_only_frames"] == 1
     assert [f.depth_m is None for f in src] == [False, True]
+    cv2.imwrite(str(tmp_path / "lost_depth.png"), np.zeros((48, 64), np.uint16))
+    assert open_source(tmp_path).describe()["depth_without_color"] == ["lost_depth.png"]
 
 
 def test_errors_of_open_source(tmp_path):

@@ -151,7 +151,10 @@ def choose_camera(
 
 
 def scan_frame_folder(folder: Path, only: str | None = None) -> list[FrameRecord]:
-    """Records of every NAME with a color image in ``folder`` (or only the NAME ``only``)."""
+    """Records of every NAME with a color image in ``folder`` (or only the NAME ``only``).
+
+    Depth images without a color partner cannot make a Frame; see :func:`unpaired_depth`.
+    """
     by_name: dict[str, FrameRecord] = {}
     pcds: dict[str, Path] = {}
     for p in folder.iterdir():
@@ -181,6 +184,12 @@ def scan_frame_folder(folder: Path, only: str | None = None) -> list[FrameRecord
         rec.timestamp_s = timestamp_from_name(name)
         records.append(rec)
     return records
+
+
+def unpaired_depth(folder: Path, records: list[FrameRecord]) -> list[Path]:
+    """``NAME_depth.png`` files of ``folder`` that no record uses (no color partner)."""
+    used = {r.depth_path for r in records}
+    return sorted(p for p in folder.glob("*_depth.png") if p not in used)
 
 
 class FrameFolderSource(IndexedSource):
@@ -227,6 +236,11 @@ class FrameFolderSource(IndexedSource):
         out = super().describe()
         out.update(self.camera.describe())
         out["pcd_files"] = sum(r.pcd_path is not None for r in self.records)
+        if self.kind == "frame_folder":
+            orphans = unpaired_depth(self.path, self.records)
+            out["depth_without_color"] = [p.name for p in orphans[:3]] + (
+                ["..."] if len(orphans) > 3 else []
+            )
         return out
 
 

@@ -16,6 +16,7 @@ import numpy as np
 
 from fallguard.errors import InputError
 from fallguard.frame import CameraIntrinsics, Frame
+from fallguard.geometry import project
 
 # A fitted camera must explain the pixel grid to this RMS, else the cloud is not a
 # plain pinhole projection (e.g. transformed or filtered) and the fit is refused.
@@ -44,6 +45,8 @@ class PcdCloud:
     encoding : str
         ascii, binary or binary_compressed.
     fields : tuple of str
+    organized : bool
+        False for an unorganized cloud (then ``xyz_m`` is (1, N, 3)).
     """
 
     xyz_m: np.ndarray
@@ -52,6 +55,7 @@ class PcdCloud:
     viewpoint: tuple[float, ...] = ()
     encoding: str = ""
     fields: tuple[str, ...] = field(default_factory=tuple)
+    organized: bool = True
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -85,13 +89,18 @@ def _ascii_rgb_column(path: Path, metadata: object, index: int) -> np.ndarray:
     return out
 
 
-def read_pcd(path: str | Path) -> PcdCloud:
-    """Read an organized PCD (ascii, binary or binary_compressed) with x, y, z fields.
+def read_pcd(path: str | Path, organized_only: bool = True) -> PcdCloud:
+    """Read a PCD (ascii, binary or binary_compressed) with x, y, z fields.
+
+    Parameters
+    ----------
+    organized_only : refuse an unorganized cloud (HEIGHT 1); when False it is returned
+        with ``xyz_m`` of shape (1, N, 3) and ``organized`` False.
 
     Raises
     ------
     InputError
-        Missing or unreadable file, no x/y/z fields, or an unorganized cloud (HEIGHT 1).
+        Missing or unreadable file, no x/y/z fields, or an unorganized cloud.
     """
     from pypcd4 import PointCloud
 
@@ -114,7 +123,8 @@ def read_pcd(path: str | Path) -> PcdCloud:
     if missing:
         raise InputError(path, f"PCD has no {'/'.join(missing)} field (fields: {fields})")
     h, w = int(meta.height), int(meta.width)
-    if h <= 1:
+    organized = h > 1
+    if not organized and organized_only:
         raise InputError(path, f"PCD is not organized (WIDTH {w} HEIGHT {h}); need an image grid")
     if len(data) != h * w:
         raise InputError(path, f"PCD holds {len(data)} points but WIDTH x HEIGHT is {w}x{h}")
@@ -136,6 +146,7 @@ def read_pcd(path: str | Path) -> PcdCloud:
         viewpoint=tuple(float(v) for v in meta.viewpoint),
         encoding=str(meta.data.value),
         fields=fields,
+        organized=organized,
     )
 
 
@@ -195,6 +206,41 @@ def fit_intrinsics(xyz_m: np.ndarray, source: str | Path = "cloud") -> Intrinsic
     return IntrinsicsFit(intr, rms, n)
 
 
+def project_to_image(
+    xyz_m: np.ndarray, color: np.ndarray | None, intrinsics: CameraIntrinsics
+) -> tuple[np.ndarray, np.ndarray]:
+    """Render an unorganized cloud into depth and color images (nearest point per pixel).
+
+    Parameters
+    ----------
+    xyz_m : ndarray (N, 3) camera-frame points, metres.
+    color : ndarray (N, 3) uint8 or None.
+
+    Returns
+    -------
+    depth_m : (H, W) float32, NaN where no point falls; color : (H, W, 3) uint8.
+    """
+    h, w = intrinsics.shape
+    depth = np.full((h, w), np.nan, dtype=np.float32)
+    image = np.zeros((h, w, 3), dtype=np.uint8)
+    pts = np.asarray(xyz_m, dtype=np.float64).reshape(-1, 3)
+    uv = np.rint(project(pts, intrinsics))
+    ok = np.isfinite(uv).all(axis=1)
+    ok[ok] &= (uv[ok, 0] >= 0) & (uv[ok, 0] < w) & (uv[ok, 1] >= 0) & (uv[ok, 1] < h)
+    idx = np.flatnonzero(ok)
+    if idx.size == 0:
+        return depth, image
+    pixel = uv[idx, 1].astype(np.int64) * w + uv[idx, 0].astype(np.int64)
+    # Closest point first within each pixel, then keep the first of each pixel.
+    order = np.lexsort((pts[idx, 2], pixel))
+    pixel, idx = pixel[order], idx[order]
+    first = np.flatnonzero(np.r_[True, pixel[1:] != pixel[:-1]])
+    depth.reshape(-1)[pixel[first]] = pts[idx[first], 2]
+    if color is not None:
+        image.reshape(-1, 3)[pixel[first]] = np.asarray(color).reshape(-1, 3)[idx[first]]
+    return depth, image
+
+
 def pcd_to_frame(
     path: str | Path,
     intrinsics: CameraIntrinsics | None = None,
@@ -202,35 +248,40 @@ def pcd_to_frame(
     T_world_camera: np.ndarray | None = None,
     timestamp_s: float = 0.0,
 ) -> Frame:
-    """A Frame from an organized PCD: depth = z, color from the packed field.
+    """A Frame from a PCD: depth = z, color from the packed field.
 
     Parameters
     ----------
-    intrinsics : the camera; default: fitted to the cloud (:func:`fit_intrinsics`).
+    intrinsics : the camera; default: fitted to an organized cloud (:func:`fit_intrinsics`).
+        An unorganized cloud needs it: it is then projected into the image
+        (:func:`project_to_image`, ``meta["projected"]``).
     frame_id : default: the file stem.
 
     A cloud without a color field gives a black image and ``meta["color_missing"]``.
     """
-    cloud = read_pcd(path)
+    cloud = read_pcd(path, organized_only=intrinsics is None)
     h, w = cloud.shape
+    meta: dict[str, object] = {}
     if intrinsics is None:
         fit = fit_intrinsics(cloud.xyz_m, cloud.path)
         intrinsics = fit.intrinsics
-        meta: dict[str, object] = {"intrinsics_fit_rms_px": fit.rms_px}
+        meta["intrinsics_fit_rms_px"] = fit.rms_px
+    if not cloud.organized:
+        depth, color = project_to_image(cloud.xyz_m.reshape(-1, 3), cloud.color, intrinsics)
+        meta["projected"] = True
     else:
-        meta = {}
         if intrinsics.shape != (h, w):
             raise InputError(
                 cloud.path,
                 f"cloud is {w}x{h} but the camera is {intrinsics.width_px}x{intrinsics.height_px}",
             )
-    color = cloud.color
-    if color is None:
-        color = np.zeros((h, w, 3), dtype=np.uint8)
+        depth, color = cloud.xyz_m[..., 2].copy(), cloud.color
+    if cloud.color is None:
+        color = np.zeros((*intrinsics.shape, 3), dtype=np.uint8)
         meta["color_missing"] = True
     return Frame(
         color=color,
-        depth_m=cloud.xyz_m[..., 2].copy(),
+        depth_m=depth,
         intrinsics=intrinsics,
         T_world_camera=T_world_camera,
         timestamp_s=timestamp_s,

@@ -37,6 +37,10 @@ def _is_rosbag(path: Path) -> bool:
     )
 
 
+def _is_color_image(path: Path) -> bool:
+    return path.stem.lower().endswith("_color") and path.suffix.lower() in COLOR_SUFFIXES
+
+
 def _open_rosbag(path: Path, camera: CameraLike | None, depth_scale_m: float | None) -> FrameSource:
     # The ROS-bag reader is its own module (it pulls in `rosbags`); it plugs in here.
     # Bags carry their depth unit in the image encoding (16UC1 mm, 32FC1 m), so a
@@ -83,13 +87,10 @@ def open_source(
             raise InputError(path, "empty folder")
         if _is_rosbag(path):
             return _open_rosbag(path, camera, depth_scale_m)
-        stems = [p.stem.lower() for p in entries if p.is_file()]
-        if any(
-            s.endswith("_color") and p.suffix.lower() in COLOR_SUFFIXES
-            for s, p in zip(stems, [p for p in entries if p.is_file()], strict=True)
-        ):
+        files = [p for p in entries if p.is_file()]
+        if any(_is_color_image(p) for p in files):
             return FrameFolderSource(path, camera, depth_scale_m)
-        if any(p.suffix.lower() == ".pcd" for p in entries):
+        if any(p.suffix.lower() == ".pcd" for p in files):
             return PcdSource(path, camera, depth_scale_m)
         raise InputError(
             path,

@@ -1,0 +1,358 @@
+"""The world-frame hazard map: detections of many frames -> physical hazards with stable ids.
+
+Per frame (:meth:`HazardMap.update`):
+
+1. Detections (hazards with a world position and a severity above ``none``) are matched
+   to live tracks of the same category by world distance, closest pairs first, within
+   ``match_radius_m``. A match updates the track (position mean, label, severity); an
+   unmatched detection starts a new track (``appeared``).
+2. A track seen in ``confirm_after_frames`` frames is ``confirmed``. A change of
+   severity is ``severity_changed``. A confirmed track that becomes, or a track that is
+   confirmed as, ``high``/``critical`` raises an ``alarm``.
+3. An unmatched track whose place is *seen empty* in this frame (in the image, in
+   front of the camera and within range, depth valid there, nothing in front of it,
+   and the surface seen there is floor) counts one empty view; after
+   ``clear_after_empty_views`` consecutive ones it is ``cleared``. A track out of view
+   or occluded keeps its count: out of sight is not gone.
+
+Every change of a frame goes to the :class:`HazardStore` in one transaction, and a new
+map on the same store continues with its live hazards.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import asdict, dataclass, fields
+from enum import StrEnum
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fallguard.depth.types import FloorPlane
+from fallguard.errors import InputError
+from fallguard.frame import Frame
+from fallguard.geometry import backproject_pixels, invert_transform, project, transform_points
+from fallguard.hazards.types import Hazard, Severity
+from fallguard.tracking.store import HazardEvent, HazardStore, TrackedHazard
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class HazardMapConfig:
+    """Parameters of the hazard map (YAML/JSON section ``tracking``)."""
+
+    #: Largest world distance between a detection and the track it updates.
+    match_radius_m: float = 0.4
+    #: N: frames a hazard must be detected in before it is confirmed (and may alarm).
+    confirm_after_frames: int = 3
+    #: M: consecutive frames its place must be seen empty before it is cleared.
+    clear_after_empty_views: int = 3
+    #: Beyond this range the depth is too coarse to call a place empty.
+    max_view_range_m: float = 4.0
+    #: The projected position must be this far inside the image border.
+    image_margin_px: int = 8
+    #: Half size of the depth window read around the projected position.
+    depth_window_px: int = 3
+    #: Fraction of that window that must have valid depth.
+    min_valid_depth_fraction: float = 0.5
+    #: Measured depth shorter than the hazard's by more than this: something is in front.
+    occlusion_margin_m: float = 0.15
+    #: The surface seen at the hazard's pixel counts as floor within this height.
+    floor_tolerance_m: float = 0.05
+    #: World z of the floor, used when a frame has no fitted floor plane (None: not known).
+    floor_z_world_m: float | None = 0.0
+    #: An unconfirmed track not detected for this long is dropped (a one-off false positive).
+    tentative_timeout_s: float = 30.0
+    #: The position is the mean of at most this many latest detections (lets it settle).
+    position_window: int = 20
+    #: SQLite file of hazards and events (None: in memory only).
+    db_path: str | None = None
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], source: str = "tracking") -> HazardMapConfig:
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise InputError(
+                source, f"unknown tracking parameter(s) {unknown} (known: {sorted(known)})"
+            )
+        cfg = cls(**data)
+        if cfg.confirm_after_frames < 1 or cfg.clear_after_empty_views < 1:
+            raise InputError(
+                source, "confirm_after_frames and clear_after_empty_views must be >= 1"
+            )
+        if cfg.match_radius_m <= 0:
+            raise InputError(source, "match_radius_m must be positive")
+        return cfg
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+class View(StrEnum):
+    """What a frame shows of a tracked hazard's place."""
+
+    NO_POSE = "no_pose"
+    OUT_OF_VIEW = "out_of_view"
+    NO_DEPTH = "no_depth"
+    OCCLUDED = "occluded"
+    NOT_FLOOR = "not_floor"  # something is there (e.g. the hazard, missed by the detector)
+    EMPTY = "empty"  # the floor is visible where the hazard was
+
+
+def view_of(
+    position_world: np.ndarray,
+    frame: Frame,
+    floor: FloorPlane | None,
+    config: HazardMapConfig,
+) -> View:
+    """Whether ``frame`` sees the floor at ``position_world`` (empty) or why it cannot tell."""
+    if frame.T_world_camera is None:
+        return View.NO_POSE
+    p_cam = transform_points(invert_transform(frame.T_world_camera), position_world)
+    z_m = float(p_cam[2])
+    if z_m <= 0 or z_m > config.max_view_range_m:
+        return View.OUT_OF_VIEW
+    u, v = project(p_cam, frame.intrinsics)
+    h, w = frame.shape
+    m = config.image_margin_px
+    if not (m <= u < w - m and m <= v < h - m):
+        return View.OUT_OF_VIEW
+    if frame.depth_m is None:
+        return View.NO_DEPTH
+    r = config.depth_window_px
+    ui, vi = round(u), round(v)
+    window = frame.depth_m[max(vi - r, 0) : vi + r + 1, max(ui - r, 0) : ui + r + 1]
+    valid = window[np.isfinite(window)]
+    if valid.size < config.min_valid_depth_fraction * window.size:
+        return View.NO_DEPTH
+    measured_m = float(np.median(valid))
+    if measured_m < z_m - config.occlusion_margin_m:
+        return View.OCCLUDED
+    surface_cam = backproject_pixels(u, v, measured_m, frame.intrinsics)
+    if floor is not None and floor.found:
+        height_m = float(floor.height_above_m(surface_cam))
+    elif config.floor_z_world_m is not None:
+        height_m = float(transform_points(frame.T_world_camera, surface_cam)[2])
+        height_m -= config.floor_z_world_m
+    else:
+        return View.NO_DEPTH  # cannot tell floor from object
+    return View.EMPTY if abs(height_m) <= config.floor_tolerance_m else View.NOT_FLOOR
+
+
+def _is_alarm_severity(severity: Severity) -> bool:
+    return severity.rank >= Severity.HIGH.rank
+
+
+@dataclass
+class _TrackState:
+    track: TrackedHazard
+    positions: list[np.ndarray]
+
+
+@dataclass
+class UpdateResult:
+    """What one frame did to the map.
+
+    ``track_ids[i]`` is the track of the frame's ``hazards[i]`` (None when it was not
+    tracked: no world position, or ruled out); ``views`` tells, per unmatched live track
+    id, what the frame showed of its place.
+    """
+
+    events: list[HazardEvent]
+    track_ids: list[int | None]
+    views: dict[int, View]
+
+    @property
+    def alarms(self) -> list[HazardEvent]:
+        return [e for e in self.events if e.alarm]
+
+
+class HazardMap:
+    """Physical hazards over time, in the world frame, optionally persisted to SQLite.
+
+    Parameters
+    ----------
+    config : HazardMapConfig
+    store : HazardStore, optional
+        Where events and state go; default: ``config.db_path`` if set, else none.
+        Live hazards in the store are loaded (a restart continues where it stopped).
+    """
+
+    def __init__(self, config: HazardMapConfig | None = None, store: HazardStore | None = None):
+        self.config = config or HazardMapConfig()
+        if store is None and self.config.db_path:
+            store = HazardStore(Path(self.config.db_path))
+        self.store = store
+        self._tracks: dict[int, _TrackState] = {}
+        self._next_id = 1
+        if store is not None:
+            for t in store.load("live"):
+                self._tracks[t.track_id] = _TrackState(t, [np.asarray(t.position_world, float)])
+            self._next_id = store.next_track_id()
+            if self._tracks:
+                log.info(
+                    "hazard map: reloaded %d live hazards from %s", len(self._tracks), store.path
+                )
+
+    @property
+    def tracks(self) -> list[TrackedHazard]:
+        """Live tracks (tentative and confirmed), by id."""
+        return [self._tracks[k].track for k in sorted(self._tracks)]
+
+    @property
+    def confirmed(self) -> list[TrackedHazard]:
+        return [t for t in self.tracks if t.confirmed]
+
+    def update(
+        self,
+        hazards: list[Hazard],
+        frame: Frame,
+        floor: FloorPlane | None = None,
+    ) -> UpdateResult:
+        """Fold one frame's hazards into the map; returns its events and track ids.
+
+        ``frame`` gives the time, the pose and the depth for the visibility checks;
+        ``floor`` is the frame's fitted floor plane (camera frame), when there is one.
+        """
+        cfg = self.config
+        t_s, frame_id = float(frame.timestamp_s), frame.frame_id
+        events: list[HazardEvent] = []
+        track_ids: list[int | None] = [None] * len(hazards)
+        changed: set[int] = set()
+
+        det_idx = [
+            i
+            for i, h in enumerate(hazards)
+            if h.position_world is not None and h.severity is not Severity.NONE
+        ]
+        # Candidate (distance, detection, track) pairs of the same category, closest first.
+        pairs: list[tuple[float, int, int]] = []
+        for i in det_idx:
+            p = np.asarray(hazards[i].position_world, float)
+            for tid, st in self._tracks.items():
+                if st.track.category != hazards[i].category:
+                    continue
+                dist = float(np.linalg.norm(p - np.asarray(st.track.position_world)))
+                if dist <= cfg.match_radius_m:
+                    pairs.append((dist, i, tid))
+        matched_tracks: set[int] = set()
+        for _dist, i, tid in sorted(pairs):
+            if track_ids[i] is None and tid not in matched_tracks:
+                track_ids[i] = tid
+                matched_tracks.add(tid)
+                events += self._observe(self._tracks[tid], hazards[i], t_s, frame_id)
+                changed.add(tid)
+        for i in det_idx:
+            if track_ids[i] is None:
+                tid, new_events = self._create(hazards[i], t_s, frame_id)
+                track_ids[i] = tid
+                events += new_events
+                changed.add(tid)
+
+        views: dict[int, View] = {}
+        cleared: list[TrackedHazard] = []
+        for tid in list(self._tracks):
+            if tid in changed:
+                continue
+            st = self._tracks[tid]
+            view = view_of(np.asarray(st.track.position_world), frame, floor, cfg)
+            views[tid] = view
+            if view is View.EMPTY:
+                st.track.empty_count += 1
+                changed.add(tid)
+                if st.track.empty_count >= cfg.clear_after_empty_views:
+                    cleared.append(self._clear(tid, t_s, frame_id, events, "seen empty"))
+            elif not st.track.confirmed and t_s - st.track.last_seen_s > cfg.tentative_timeout_s:
+                cleared.append(self._clear(tid, t_s, frame_id, events, "tentative, not seen again"))
+        if self.store is not None and (changed or events):
+            live = [self._tracks[t].track for t in sorted(changed) if t in self._tracks]
+            self.store.commit(events, live, cleared)
+        return UpdateResult(events, track_ids, views)
+
+    # -- track life cycle ----------------------------------------------------------------
+
+    def _event(self, kind: str, t: TrackedHazard, t_s: float, frame_id: str, **kw) -> HazardEvent:
+        return HazardEvent(
+            kind=kind,
+            track_id=t.track_id,
+            timestamp_s=t_s,
+            frame_id=frame_id,
+            category=t.category,
+            label=t.label,
+            severity=t.severity,
+            position_world=t.position_world,
+            reason=kw.pop("reason", t.reason),
+            **kw,
+        )
+
+    def _create(self, h: Hazard, t_s: float, frame_id: str) -> tuple[int, list[HazardEvent]]:
+        tid = self._next_id
+        self._next_id += 1
+        p = np.asarray(h.position_world, float)
+        track = TrackedHazard(
+            track_id=tid,
+            category=h.category,
+            label=h.label,
+            severity=h.severity,
+            position_world=tuple(float(v) for v in p),
+            first_seen_s=t_s,
+            last_seen_s=t_s,
+            reason=h.reason,
+            last_frame_id=frame_id,
+        )
+        self._tracks[tid] = _TrackState(track, [p])
+        events = [self._event("appeared", track, t_s, frame_id)]
+        events += self._maybe_confirm(track, t_s, frame_id)
+        return tid, events
+
+    def _observe(self, st: _TrackState, h: Hazard, t_s: float, frame_id: str) -> list[HazardEvent]:
+        t = st.track
+        st.positions = [*st.positions, np.asarray(h.position_world, float)][
+            -self.config.position_window :
+        ]
+        t.position_world = tuple(float(v) for v in np.mean(st.positions, axis=0))
+        t.seen_count += 1
+        t.empty_count = 0
+        t.last_seen_s = t_s
+        t.last_frame_id = frame_id
+        t.label, t.reason = h.label, h.reason
+        events: list[HazardEvent] = []
+        if h.severity is not t.severity:
+            old, t.severity = t.severity, h.severity
+            raised = h.severity.rank > old.rank
+            events.append(
+                self._event(
+                    "severity_changed",
+                    t,
+                    t_s,
+                    frame_id,
+                    previous_severity=old,
+                    alarm=t.confirmed and raised and _is_alarm_severity(h.severity),
+                )
+            )
+        return events + self._maybe_confirm(t, t_s, frame_id)
+
+    def _maybe_confirm(self, t: TrackedHazard, t_s: float, frame_id: str) -> list[HazardEvent]:
+        if t.confirmed or t.seen_count < self.config.confirm_after_frames:
+            return []
+        t.confirmed = True
+        return [self._event("confirmed", t, t_s, frame_id, alarm=_is_alarm_severity(t.severity))]
+
+    def _clear(
+        self, tid: int, t_s: float, frame_id: str, events: list[HazardEvent], reason: str
+    ) -> TrackedHazard:
+        track = self._tracks.pop(tid).track
+        events.append(
+            self._event(
+                "cleared",
+                track,
+                t_s,
+                frame_id,
+                reason=reason,
+                data={"empty_views": track.empty_count, "seen_count": track.seen_count},
+            )
+        )
+        return track

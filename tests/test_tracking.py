@@ -1,0 +1,243 @@
+"""The world-frame hazard map and its SQLite store, on frames rendered from known poses."""
+
+from __future__ import annotations
+
+import sqlite3
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from bagtools import floor_depth_m
+from fallguard.frame import CameraIntrinsics, Frame
+from fallguard.geometry import head_camera_pose, invert_transform, project, transform_points
+from fallguard.hazards.types import Hazard, Severity
+from fallguard.tracking import HazardEvent, HazardMap, HazardMapConfig, HazardStore, View
+
+CAMERA = CameraIntrinsics(120.0, 120.0, 79.5, 59.5, 160, 120)
+# 1.2 m up, 35 deg down, looking along +x: the floor at x ~ 1.7 m is in the image centre.
+POSE = head_camera_pose(1.2, 35.0)
+SHOE_AT = (1.7, 0.1, 0.05)  # a shoe's centroid, 5 cm above the floor
+CFG = HazardMapConfig(confirm_after_frames=3, clear_after_empty_views=3)
+
+
+def frame_from(pose=POSE, t_s=0.0, depth_m=None, name="f"):
+    depth = floor_depth_m(pose, CAMERA) if depth_m is None else depth_m
+    color = np.zeros((*CAMERA.shape, 3), np.uint8)
+    return Frame(color, depth, CAMERA, pose, timestamp_s=t_s, frame_id=name)
+
+
+def hazard(pos=SHOE_AT, category="object", severity=Severity.HIGH, label="shoe"):
+    return Hazard(
+        id=0,
+        label=label,
+        category=category,
+        severity=severity,
+        reason="on the floor",
+        sources=("rgb",),
+        score=0.9,
+        bbox_px=(0.0, 0.0, 1.0, 1.0),
+        position_camera=None,
+        position_world=tuple(float(v) for v in pos),
+        height_above_floor_m=0.0,
+        size_m=None,
+    )
+
+
+def depth_with_object_at(pos_world, top_z_m=0.3, pose=POSE):
+    """Floor depth with a box of the given height standing at pos_world (seen from pose)."""
+    depth = floor_depth_m(pose, CAMERA)
+    u, v = project(transform_points(invert_transform(pose), np.asarray(pos_world)), CAMERA)
+    z_box = float(transform_points(invert_transform(pose), np.asarray(pos_world))[2]) - 0.1
+    ui, vi = round(u), round(v)
+    depth[vi - 8 : vi + 9, ui - 8 : ui + 9] = z_box
+    return depth
+
+
+def kinds(events):
+    return [e.kind for e in events]
+
+
+def test_stable_id_and_confirmation_after_n_frames():
+    hm = HazardMap(CFG)
+    rng = np.random.default_rng(0)
+    ids, all_kinds = [], []
+    for i in range(5):
+        jitter = rng.normal(0, 0.04, 3)
+        res = hm.update([hazard(np.add(SHOE_AT, jitter))], frame_from(t_s=i))
+        ids.append(res.track_ids[0])
+        all_kinds.append(kinds(res.events))
+    assert len(set(ids)) == 1
+    assert all_kinds == [["appeared"], [], ["confirmed"], [], []]
+    (track,) = hm.tracks
+    assert track.confirmed and track.seen_count == 5
+    assert np.linalg.norm(np.subtract(track.position_world, SHOE_AT)) < 0.05
+
+
+def test_separate_hazards_get_separate_ids():
+    hm = HazardMap(CFG)
+    res = hm.update(
+        [
+            hazard(),
+            hazard(np.add(SHOE_AT, (0.0, 1.0, 0.0))),  # 1 m to the side
+            hazard(SHOE_AT, category="animal", severity=Severity.MODERATE, label="cat"),
+            hazard(SHOE_AT, severity=Severity.NONE, label="rug"),  # ruled out: not tracked
+        ],
+        frame_from(),
+    )
+    assert len(set(res.track_ids[:3])) == 3 and res.track_ids[3] is None
+    res = hm.update([hazard(SHOE_AT, category="animal", label="dog")], frame_from(t_s=1))
+    assert res.track_ids[0] == hm.tracks[2].track_id  # same category, same place
+    assert hm.tracks[2].label == "dog"
+
+
+def test_alarm_on_confirmation_of_high_and_on_raise():
+    hm = HazardMap(CFG)
+    alarms = []
+    for i in range(3):
+        alarms += hm.update([hazard(severity=Severity.MODERATE)], frame_from(t_s=i)).alarms
+    assert alarms == []  # moderate: no alarm
+    res = hm.update([hazard(severity=Severity.HIGH)], frame_from(t_s=3))
+    (event,) = res.events
+    assert event.kind == "severity_changed" and event.alarm
+    assert event.previous_severity is Severity.MODERATE and event.severity is Severity.HIGH
+    res = hm.update([hazard(severity=Severity.MODERATE)], frame_from(t_s=4))
+    assert kinds(res.events) == ["severity_changed"] and res.alarms == []  # lowered: no alarm
+    hm2 = HazardMap(CFG)
+    confirmed = [hm2.update([hazard()], frame_from(t_s=i)).alarms for i in range(3)]
+    assert [len(a) for a in confirmed] == [0, 0, 1] and confirmed[2][0].kind == "confirmed"
+
+
+def test_cleared_after_m_empty_views():
+    hm = HazardMap(CFG)
+    for i in range(3):
+        hm.update([hazard()], frame_from(t_s=i))
+    events = []
+    for i in range(3):
+        res = hm.update([], frame_from(t_s=10 + i))  # floor visible where the shoe was
+        assert res.views[1] is View.EMPTY
+        events.append(kinds(res.events))
+    assert events == [[], [], ["cleared"]]
+    assert hm.tracks == []
+
+
+def test_a_detection_resets_the_empty_count():
+    hm = HazardMap(CFG)
+    for i in range(3):
+        hm.update([hazard()], frame_from(t_s=i))
+    for i, dets in enumerate([[], [], [hazard()], [], []]):
+        hm.update(dets, frame_from(t_s=10 + i))
+    assert len(hm.tracks) == 1 and hm.tracks[0].empty_count == 2
+
+
+def test_kept_when_out_of_view_occluded_or_object_still_there():
+    hm = HazardMap(CFG)
+    for i in range(3):
+        hm.update([hazard()], frame_from(t_s=i))
+    turned_away = head_camera_pose(1.2, 35.0, yaw_deg=180.0)
+    wall = np.full(CAMERA.shape, 0.6, np.float32)  # a person standing in front of the camera
+    cases = [
+        (frame_from(turned_away), View.OUT_OF_VIEW),
+        (frame_from(depth_m=wall), View.OCCLUDED),
+        (frame_from(depth_m=depth_with_object_at(SHOE_AT)), View.NOT_FLOOR),
+        (frame_from(depth_m=np.full(CAMERA.shape, np.nan, np.float32)), View.NO_DEPTH),
+        (Frame(np.zeros((*CAMERA.shape, 3), np.uint8), None, CAMERA, None), View.NO_POSE),
+    ]
+    for frame, expected in cases:
+        for _ in range(5):
+            res = hm.update([], frame)
+            assert res.views[1] is expected
+            assert res.events == []
+    assert len(hm.tracks) == 1 and hm.tracks[0].empty_count == 0
+
+
+def test_tentative_track_expires_but_confirmed_one_stays():
+    cfg = HazardMapConfig(confirm_after_frames=3, tentative_timeout_s=5.0)
+    hm = HazardMap(cfg)
+    hm.update([hazard()], frame_from(t_s=0.0))  # one-off detection
+    away = head_camera_pose(1.2, 35.0, yaw_deg=180.0)
+    assert hm.update([], frame_from(away, t_s=4.0)).events == []
+    res = hm.update([], frame_from(away, t_s=6.0))
+    assert kinds(res.events) == ["cleared"] and res.events[0].reason.startswith("tentative")
+
+
+def test_restart_reloads_live_hazards(tmp_path):
+    db = tmp_path / "hazards.db"
+    hm = HazardMap(HazardMapConfig(db_path=str(db)))
+    for i in range(3):
+        hm.update(
+            [hazard(), hazard((0.5, -1.0, 0.1), "animal", Severity.MODERATE, "cat")],
+            frame_from(t_s=i),
+        )
+    ids = [t.track_id for t in hm.tracks]
+    hm.store.close()
+
+    hm2 = HazardMap(HazardMapConfig(db_path=str(db)))
+    assert [t.track_id for t in hm2.tracks] == ids
+    assert all(t.confirmed and t.seen_count == 3 for t in hm2.tracks)
+    res = hm2.update([hazard(), hazard((3.0, 2.0, 0.0), label="book")], frame_from(t_s=5))
+    assert res.track_ids[0] == ids[0] and kinds(res.events) == ["appeared"]
+    assert res.track_ids[1] > max(ids)  # ids are never reused
+    history = hm2.store.events()
+    assert [e["kind"] for e in history] == [
+        "appeared",
+        "appeared",
+        "confirmed",
+        "confirmed",
+        "appeared",
+    ]
+    assert history[2]["data"]["alarm"] is True and history[3]["data"]["alarm"] is False
+
+
+def test_writes_are_transactional(tmp_path):
+    store = HazardStore(tmp_path / "h.db")
+    hm = HazardMap(CFG, store)
+    hm.update([hazard()], frame_from())
+    before = store.counts()
+    good = store.events()[0]
+    track = hm.tracks[0]
+    track.seen_count = 99
+    bogus = HazardEvent(
+        "exploded", track.track_id, 1.0, "x", "object", "shoe", Severity.HIGH, SHOE_AT
+    )
+    ok = HazardEvent(
+        "confirmed", track.track_id, 1.0, "x", "object", "shoe", Severity.HIGH, SHOE_AT
+    )
+    with pytest.raises(sqlite3.IntegrityError):
+        store.commit([ok, bogus], [track])
+    assert store.counts() == before
+    assert store.events() == [good]
+    assert store.load()[0].seen_count == 1  # the upsert of the failed frame was rolled back
+
+
+def test_crash_mid_run_leaves_a_readable_database(tmp_path):
+    db = tmp_path / "crash.db"
+    script = textwrap.dedent(
+        f"""
+        import os, signal, sys
+        sys.path.insert(0, {str(__import__("pathlib").Path(__file__).parent)!r})
+        from test_tracking import HazardMap, HazardMapConfig, hazard, frame_from
+        hm = HazardMap(HazardMapConfig(db_path={str(db)!r}))
+        for i in range(6):
+            hm.update([hazard(), hazard((0.5, -1.0 - 0.5 * i, 0.1))], frame_from(t_s=i))
+        os.kill(os.getpid(), signal.SIGKILL)  # no close, no atexit: a hard crash
+        """
+    )
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, timeout=120)
+    assert proc.returncode == -9, proc.stderr.decode()
+    conn = sqlite3.connect(db)
+    assert conn.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+    conn.close()
+    hm = HazardMap(HazardMapConfig(db_path=str(db)))
+    # The shoe (seen 6 times) and 6 one-off detections walking away 0.5 m apart.
+    assert len(hm.tracks) == 7
+    assert hm.tracks[0].confirmed and hm.tracks[0].seen_count == 6
+    assert hm.store.counts()["appeared"] == 7 and hm.store.counts()["confirmed"] == 1
+
+
+def test_config_from_dict_rejects_unknown_keys():
+    assert HazardMapConfig.from_dict({"confirm_after_frames": 5}).confirm_after_frames == 5
+    with pytest.raises(Exception, match="unknown tracking parameter"):
+        HazardMapConfig.from_dict({"confirm_after": 5})

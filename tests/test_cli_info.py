@@ -91,3 +91,17 @@ def test_info_on_shared_pcd(shared_data, capsys):
     out = capsys.readouterr().out
     assert "kind: pcd" in out and "intrinsics from: fitted to each cloud" in out
     assert "fx=525.000 fy=525.000 cx=320.000 cy=240.000 640x480" in out
+
+
+def test_info_inline_camera_on_shared_tum(shared_data, capsys):
+    argv = ["info", str(shared_data / "tum"), "--camera", "525,525,319.5,239.5,640,480"]
+    assert main([*argv, "--depth-scale", "0.0002", "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["intrinsics"]["cx"] == 319.5 and info["intrinsics_from"] == "argument"
+    assert info["depth_m"]["median"] == pytest.approx(2.415, abs=1e-3)
+
+
+def test_info_bad_inline_camera(tmp_path, capsys):
+    assert main(["info", str(_folder(tmp_path)), "--camera", "525,525,319.5"]) == 2
+    err = capsys.readouterr().err
+    assert "--camera: expected a file or fx,fy,cx,cy,width,height" in err

@@ -19,7 +19,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "the first frames, intrinsics and where they came from, poses, ground-truth files.",
     )
     parser.add_argument("path", help="frame folder, NAME_color.png, TUM folder, .pcd, bag")
-    parser.add_argument("--camera", help="camera file (JSON or ROS camera_info YAML)")
+    parser.add_argument(
+        "--camera",
+        help="camera file (JSON or ROS camera_info YAML) or fx,fy,cx,cy,width,height",
+    )
     parser.add_argument("--depth-scale", type=float, help="metres per depth-PNG unit")
     parser.add_argument(
         "--frames",
@@ -92,9 +95,11 @@ def _format(info: dict[str, object]) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    from fallguard.io.camera_file import camera_from_spec
     from fallguard.io.sources import open_source
 
-    source = open_source(args.path, camera=args.camera, depth_scale_m=args.depth_scale)
+    camera = camera_from_spec(args.camera) if args.camera else None
+    source = open_source(args.path, camera=camera, depth_scale_m=args.depth_scale)
     info = summarize(source, max(1, args.frames))
     if args.json:
         json.dump(info, sys.stdout, indent=2, default=str)

@@ -8,14 +8,27 @@ path; the individual readers are importable from their modules.
 
 from __future__ import annotations
 
-from fallguard.io.camera_file import CameraFile, read_camera_file, write_camera_json
+from fallguard.io.camera_file import (
+    CameraFile,
+    camera_from_spec,
+    read_camera_file,
+    write_camera_json,
+)
+from fallguard.io.folder import FrameFolderSource, PcdSource
 from fallguard.io.images import read_color, read_depth_png, read_rgbd_pair
-from fallguard.io.sources import FrameRecord, FrameSource, open_source
+from fallguard.io.sources import FrameRecord, FrameSource, IndexedSource, open_source
+from fallguard.io.tum import TumOptions, TumSource
 
 __all__ = [
     "CameraFile",
+    "FrameFolderSource",
     "FrameRecord",
     "FrameSource",
+    "IndexedSource",
+    "PcdSource",
+    "TumOptions",
+    "TumSource",
+    "camera_from_spec",
     "open_source",
     "read_camera_file",
     "read_color",

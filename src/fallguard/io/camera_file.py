@@ -200,3 +200,23 @@ def write_camera_json(
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(out, indent=2) + "\n", encoding="utf-8")
     return path
+
+
+def camera_from_spec(spec: str) -> CameraFile:
+    """A camera from a command-line value: a camera file path or ``fx,fy,cx,cy,width,height``.
+
+    Raises InputError for a malformed inline value or a bad file.
+    """
+    if "," in spec and not Path(spec).exists():
+        parts = spec.split(",")
+        if len(parts) != 6:
+            raise InputError(
+                "--camera", f"expected a file or fx,fy,cx,cy,width,height, got {spec!r}"
+            )
+        try:
+            fx, fy, cx, cy = (float(p) for p in parts[:4])
+            w, h = (int(p) for p in parts[4:])
+        except ValueError:
+            raise InputError("--camera", f"not numbers: {spec!r}") from None
+        return CameraFile(_intrinsics(Path("--camera"), fx, fy, cx, cy, w, h, []), None, None)
+    return read_camera_file(spec)

@@ -196,3 +196,14 @@ def test_only_missing_name_is_an_error(tmp_path):
     _folder(tmp_path, 1)
     with pytest.raises(InputError, match="no NAME_color"):
         FrameFolderSource(tmp_path, only="zzz")
+
+
+def test_folder_with_unusable_pcd_and_no_camera(tmp_path):
+    _write_pair(tmp_path, "cap", 1000)
+    (tmp_path / "cap.pcd").write_text("not a cloud\n")
+    with pytest.raises(InputError) as info:
+        open_source(tmp_path)
+    message = str(info.value)
+    assert message.startswith(f"{tmp_path}: no camera file, and fitting one to cap.pcd failed")
+    assert message.endswith("pass --camera") and "\n" not in message
+    assert next(iter(open_source(tmp_path, camera=K))).intrinsics == K

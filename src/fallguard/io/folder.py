@@ -134,7 +134,14 @@ def choose_camera(
                 break
     intrinsics = cam.intrinsics if cam else None
     if intrinsics is None and pcd_paths:
-        fit = fit_intrinsics(read_pcd(pcd_paths[0]).xyz_m, pcd_paths[0])
+        try:
+            fit = fit_intrinsics(read_pcd(pcd_paths[0]).xyz_m, pcd_paths[0])
+        except InputError as exc:
+            raise InputError(
+                folder,
+                f"no camera file, and fitting one to {pcd_paths[0].name} failed "
+                f"({exc.problem}); pass --camera",
+            ) from None
         intrinsics = fit.intrinsics
         origin = f"fitted to {pcd_paths[0].name} (RMS {fit.rms_px:.3f} px)"
     if intrinsics is None and required:

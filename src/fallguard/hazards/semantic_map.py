@@ -222,3 +222,34 @@ def save_map(
     }
     yaml_path.write_text(yaml.safe_dump(meta, sort_keys=False))
     return yaml_path
+
+
+def map_from_boxes(
+    boxes_world: list[tuple[tuple[float, float], tuple[float, float]]],
+    bounds_xy_m: tuple[float, float, float, float],
+    resolution_m: float = 0.05,
+    source: str = "boxes",
+) -> SemanticMap:
+    """An occupancy map with axis-aligned world boxes occupied, the rest free.
+
+    Parameters
+    ----------
+    boxes_world : list of ((center_x, center_y), (size_x, size_y)), metres
+        Footprints of walls and big furniture.
+    bounds_xy_m : (x_min, y_min, x_max, y_max)
+        The mapped area.
+    resolution_m : float
+        Cell size.
+    """
+    x_min, y_min, x_max, y_max = bounds_xy_m
+    w = max(1, int(np.ceil((x_max - x_min) / resolution_m)))
+    h = max(1, int(np.ceil((y_max - y_min) / resolution_m)))
+    cells = np.full((h, w), FREE, dtype=np.uint8)
+    # Cell centres in the world frame; a cell is occupied when its centre is in a box.
+    xs = x_min + (np.arange(w) + 0.5) * resolution_m
+    ys = y_min + (np.arange(h) + 0.5) * resolution_m
+    for (cx, cy), (sx, sy) in boxes_world:
+        cols = np.abs(xs - cx) <= 0.5 * sx + 0.5 * resolution_m
+        rows = np.abs(ys - cy) <= 0.5 * sy + 0.5 * resolution_m
+        cells[np.ix_(rows, cols)] = OCCUPIED
+    return SemanticMap(cells, resolution_m, (x_min, y_min), 0.0, source=source)

@@ -1,0 +1,318 @@
+"""Rule-based fall-hazard severity (paper: "Hazard classification").
+
+The rules, their order and their parameters are documented in the default rule file
+``fallguard/data/rules.toml``; a user file overrides any key of it. ``apply_rules`` turns
+fused objects into :class:`~fallguard.hazards.types.Hazard` verdicts, each with the
+reason of its verdict, and says which rules could not be applied (no map, no pose, no
+floor).
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field, fields
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fallguard.errors import InputError
+from fallguard.fusion.fuse import FusedObject
+from fallguard.hazards.ontology import CATEGORIES
+from fallguard.hazards.semantic_map import SemanticMap
+from fallguard.hazards.types import Hazard, Severity
+
+_SECTIONS = ("height", "map", "person", "severity")
+
+
+@dataclass(frozen=True)
+class RulesConfig:
+    """The hazard rules' parameters (see ``rules.toml`` for their meaning)."""
+
+    max_bottom_height_m: float = 0.15
+    fixed_part_min_occupied_fraction: float = 0.5
+    furniture_wall_distance_m: float = 0.5
+    min_footprint_m: float = 0.05
+    lying_max_top_height_m: float = 0.6
+    lying_min_box_aspect: float = 1.3
+    lying_max_bottom_height_m: float = 0.3
+    person_lying: Severity = Severity.CRITICAL
+    furniture_mid_room: Severity = Severity.MODERATE
+    furniture_no_map: Severity = Severity.MODERATE
+    default: Severity = Severity.HIGH
+    by_category: dict[str, Severity] = field(default_factory=lambda: {"animal": Severity.MODERATE})
+    source: str = "fallguard/data/rules.toml"
+
+    @classmethod
+    def default_file(cls) -> RulesConfig:
+        """The bundled defaults, read from ``rules.toml``."""
+        text = resources.files("fallguard").joinpath("data", "rules.toml").read_text("utf-8")
+        return cls.from_dict(tomllib.loads(text), "fallguard/data/rules.toml")
+
+    @classmethod
+    def from_file(cls, path: str | Path | None) -> RulesConfig:
+        """The defaults overridden by a user rule file (None: the defaults)."""
+        base = cls.default_file()
+        if path is None:
+            return base
+        path = Path(path)
+        try:
+            data = tomllib.loads(path.read_text())
+        except FileNotFoundError:
+            raise InputError(path, "rules file not found") from None
+        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+            raise InputError(path, f"cannot read the rules file ({exc})") from None
+        return cls.from_dict(data, str(path), base)
+
+    @classmethod
+    def from_dict(
+        cls, data: dict[str, Any], source: str, base: RulesConfig | None = None
+    ) -> RulesConfig:
+        """Parse the TOML tables; unknown sections, keys or severities are InputErrors."""
+        base = base or cls()
+        values: dict[str, Any] = {f.name: getattr(base, f.name) for f in fields(cls)}
+        values["by_category"] = dict(base.by_category)
+        scalar = {f.name for f in fields(cls)} - {"by_category", "source"}
+        for key, table in data.items():
+            if key in ("schema", "version"):
+                continue
+            if key not in _SECTIONS or not isinstance(table, dict):
+                raise InputError(source, f"unknown rules section [{key}]")
+            for name, value in table.items():
+                if key == "severity" and name == "by_category":
+                    if not isinstance(value, dict):
+                        raise InputError(source, "[severity.by_category] must be a table")
+                    for cat, sev in value.items():
+                        if cat not in CATEGORIES:
+                            raise InputError(
+                                source, f"unknown category {cat!r} in [severity.by_category]"
+                            )
+                        values["by_category"][cat] = _severity(sev, source, f"by_category.{cat}")
+                    continue
+                if name not in scalar:
+                    raise InputError(source, f"unknown rule parameter [{key}] {name}")
+                current = values[name]
+                if isinstance(current, Severity):
+                    values[name] = _severity(value, source, name)
+                elif isinstance(value, int | float) and not isinstance(value, bool):
+                    values[name] = float(value)
+                else:
+                    raise InputError(source, f"[{key}] {name} must be a number, got {value!r}")
+        values["source"] = source
+        return cls(**values)
+
+
+def _severity(value: object, source: str, name: str) -> Severity:
+    try:
+        return Severity(str(value))
+    except ValueError:
+        choices = ", ".join(s.value for s in Severity)
+        raise InputError(source, f"{name}: unknown severity {value!r} ({choices})") from None
+
+
+@dataclass
+class RuleContext:
+    """What the rules can use besides the objects.
+
+    Attributes
+    ----------
+    semantic_map : SemanticMap or None
+    has_pose : bool
+        ``T_world_camera`` known (map rules need world positions).
+    has_floor : bool
+        A floor plane was found (heights above the floor are known).
+    image_height_px : int
+        For "the box is cut by the image edge" tests.
+    """
+
+    semantic_map: SemanticMap | None = None
+    has_pose: bool = False
+    has_floor: bool = False
+    image_height_px: int = 0
+
+
+def _fmt(v: float) -> str:
+    return f"{v:.2f}"
+
+
+def _footprint(obj: FusedObject, cfg: RulesConfig) -> tuple[float, float]:
+    """Square world footprint side (m) for the map tests: the object's larger floor size."""
+    if obj.size_m is None:
+        return cfg.min_footprint_m, cfg.min_footprint_m
+    s = np.asarray(obj.size_m, dtype=np.float64)
+    # Depth objects: (length, width, height) on the floor; RGB: (width, height, depth).
+    horiz = s[:2] if obj.depth else s[[0, 2]]
+    side = float(np.nanmax(horiz)) if np.isfinite(horiz).any() else cfg.min_footprint_m
+    side = max(side, cfg.min_footprint_m)
+    return side, side
+
+
+def _is_lying(obj: FusedObject, cfg: RulesConfig, ctx: RuleContext) -> tuple[bool, str]:
+    """Whether a person lies on the floor, from geometry, and the evidence."""
+    x0, y0, x1, y1 = obj.bbox_px
+    aspect = (x1 - x0) / max(1e-6, y1 - y0)
+    bottom, top = obj.bottom_height_m, obj.top_height_m
+    bottom_ok = not math.isfinite(bottom) or bottom <= cfg.lying_max_bottom_height_m
+    cut_at_top = y0 <= 1.0  # top of the person outside the image: top height unknown
+    if math.isfinite(top) and not cut_at_top:
+        if top <= cfg.lying_max_top_height_m and bottom_ok:
+            return True, f"top {_fmt(top)} m above the floor (<= {cfg.lying_max_top_height_m})"
+        return False, f"top {_fmt(top)} m above the floor"
+    if aspect >= cfg.lying_min_box_aspect and bottom_ok:
+        return True, f"box {aspect:.1f}x wider than tall (>= {cfg.lying_min_box_aspect})"
+    return False, f"box aspect {aspect:.1f}"
+
+
+def judge(obj: FusedObject, cfg: RulesConfig, ctx: RuleContext) -> tuple[Severity, str, str]:
+    """(severity, reason, rule name) of one object by the rules of ``rules.toml``."""
+    cat = obj.category
+    if cat == "person":
+        lying, why = _is_lying(obj, cfg, ctx)
+        if lying:
+            return cfg.person_lying, f"person lying on the floor ({why}): a fall", "person"
+        return Severity.NONE, f"person not lying ({why}): not a trip hazard", "person"
+
+    bottom = obj.bottom_height_m
+    if math.isfinite(bottom) and bottom > cfg.max_bottom_height_m:
+        return (
+            Severity.NONE,
+            f"bottom {_fmt(bottom)} m above the floor (> {cfg.max_bottom_height_m}): "
+            "on a table or shelf",
+            "height",
+        )
+
+    use_map = ctx.semantic_map is not None and obj.position_world_m is not None
+    if use_map:
+        assert ctx.semantic_map is not None and obj.position_world_m is not None
+        xy = np.asarray(obj.position_world_m[:2], dtype=np.float64)
+        size = _footprint(obj, cfg)
+        frac = ctx.semantic_map.occupied_fraction(xy, size)
+        if frac >= cfg.fixed_part_min_occupied_fraction:
+            return (
+                Severity.NONE,
+                f"{frac:.0%} of its footprint on occupied map cells: a fixed part of the home",
+                "map",
+            )
+        if cat == "furniture":
+            dist = float(ctx.semantic_map.distance_to_occupied(xy)) - 0.5 * max(size)
+            dist = max(dist, 0.0)
+            if dist <= cfg.furniture_wall_distance_m:
+                return (
+                    Severity.NONE,
+                    f"furniture {_fmt(dist)} m from a wall (<= {cfg.furniture_wall_distance_m}):"
+                    " normal",
+                    "furniture",
+                )
+            wall = "no wall in the map" if not math.isfinite(dist) else f"{_fmt(dist)} m"
+            return (
+                cfg.furniture_mid_room,
+                f"furniture in mid-room ({wall} from the nearest wall)",
+                "furniture",
+            )
+    if cat == "furniture":
+        return (
+            cfg.furniture_no_map,
+            "furniture; no map (or pose) to tell a wall's side from mid-room",
+            "furniture",
+        )
+    where = "on the floor" if math.isfinite(bottom) else "(height above the floor unknown)"
+    sev = cfg.by_category.get(cat, cfg.default)
+    if cat == "animal":
+        return sev, f"animal {where}: it moves", "category"
+    return sev, f"{cat} object {where}", "category"
+
+
+def rules_not_applied(ctx: RuleContext) -> list[str]:
+    """Warnings naming the rules that could not be applied for want of map, pose or floor."""
+    out = []
+    if ctx.semantic_map is None:
+        out.append(
+            "no semantic map: the fixed-part (occupied cells) and furniture-by-the-wall rules "
+            "were not applied"
+        )
+    elif not ctx.has_pose:
+        out.append(
+            "no camera pose: objects have no world position, so the map rules were not applied"
+        )
+    if not ctx.has_floor:
+        out.append(
+            "no floor plane: heights above the floor are unknown, so the on-a-table rule and "
+            "the lying-person height test were not applied"
+        )
+    return out
+
+
+def to_hazard(obj: FusedObject, severity: Severity, reason: str, rule: str) -> Hazard:
+    """The schema object of a fused object and its verdict."""
+
+    def vec(v: np.ndarray | None) -> tuple[float, float, float] | None:
+        if v is None:
+            return None
+        a = np.asarray(v, dtype=np.float64)
+        return None if not np.all(np.isfinite(a)) else (float(a[0]), float(a[1]), float(a[2]))
+
+    size = None
+    if obj.size_m is not None:
+        s = np.asarray(obj.size_m, dtype=np.float64)
+        size = tuple(float(x) if np.isfinite(x) else float("nan") for x in s[:3])
+    bottom = obj.bottom_height_m
+    extra: dict[str, object] = {
+        "rule": rule,
+        "label_rule": obj.label_rule,
+        "top_height_m": obj.top_height_m if math.isfinite(obj.top_height_m) else None,
+        "position_camera_rgb": vec(obj.rgb_position_camera_m),
+        "position_camera_depth": vec(obj.depth_position_camera_m),
+    }
+    if obj.rgb is not None:
+        extra["localization"] = obj.rgb.method
+        extra["detector_label"] = obj.rgb.detection.class_name
+        extra["detector_score"] = float(obj.rgb.detection.score)
+    if obj.depth:
+        extra["depth_ids"] = [int(d.obj.id) for d in obj.depth]
+        labels = obj.depth[0].labels
+        extra["classifier_labels"] = [
+            {"label": c.label, "wordnet_id": c.wordnet_id, "probability": float(c.probability)}
+            for c in labels
+        ]
+    return Hazard(
+        id=obj.id,
+        label=obj.label,
+        category=obj.category,
+        severity=severity,
+        reason=reason,
+        sources=obj.sources,
+        score=float(obj.score),
+        bbox_px=tuple(float(v) for v in obj.bbox_px),  # type: ignore[arg-type]
+        position_camera=vec(obj.position_camera_m),
+        position_world=vec(obj.position_world_m),
+        height_above_floor_m=float(bottom) if math.isfinite(bottom) else None,
+        size_m=size,  # type: ignore[arg-type]
+        extra=extra,
+    )
+
+
+def apply_rules(
+    objects: list[FusedObject], config: RulesConfig, ctx: RuleContext
+) -> tuple[list[Hazard], list[Hazard], list[str]]:
+    """Verdicts for all objects.
+
+    Returns
+    -------
+    hazards : kept objects (severity above none), most severe first, then nearest
+    ruled_out : the others, each with its reason
+    warnings : the rules that could not be applied
+    """
+    hazards: list[Hazard] = []
+    ruled_out: list[Hazard] = []
+    for obj in objects:
+        sev, reason, rule = judge(obj, config, ctx)
+        h = to_hazard(obj, sev, reason, rule)
+        (hazards if h.is_hazard else ruled_out).append(h)
+
+    def dist(h: Hazard) -> float:
+        return float(np.linalg.norm(h.position_camera)) if h.position_camera else math.inf
+
+    hazards.sort(key=lambda h: (-h.severity.rank, dist(h)))
+    return hazards, ruled_out, rules_not_applied(ctx)

@@ -1,0 +1,192 @@
+"""Hazard rules: each rule with its reason, the rule file, and what cannot be applied."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fallguard.errors import InputError
+from fallguard.fusion.fuse import FusedObject
+from fallguard.hazards.rules import RuleContext, RulesConfig, apply_rules, judge
+from fallguard.hazards.semantic_map import map_from_boxes
+from fallguard.hazards.types import Severity
+
+CFG = RulesConfig.default_file()
+
+# A 4 x 3 m room: walls 10 cm thick around x in [0, 4], y in [-1.5, 1.5]; a cabinet box.
+ROOM = map_from_boxes(
+    [
+        ((0.0, 0.0), (0.1, 3.1)),
+        ((4.0, 0.0), (0.1, 3.1)),
+        ((2.0, -1.5), (4.1, 0.1)),
+        ((2.0, 1.5), (4.1, 0.1)),
+        ((3.0, -1.2), (0.8, 0.5)),  # cabinet in the map
+    ],
+    (-0.2, -1.7, 4.2, 1.7),
+)
+
+
+def _obj(
+    label="book",
+    category="book/paper",
+    world=(2.0, 0.0, 0.05),
+    bottom=0.0,
+    top=0.05,
+    bbox=(100.0, 200.0, 200.0, 260.0),
+    size=(0.25, 0.17, 0.03),
+    sources=("rgb",),
+) -> FusedObject:
+    return FusedObject(
+        id=1,
+        sources=sources,
+        label=label,
+        category=category,
+        score=0.7,
+        label_rule="test",
+        bbox_px=bbox,
+        position_camera_m=np.array([0.0, 0.5, 2.0]),
+        position_world_m=None if world is None else np.asarray(world, dtype=np.float64),
+        bottom_height_m=bottom,
+        top_height_m=top,
+        size_m=None if size is None else np.asarray(size, dtype=np.float64),
+    )
+
+
+MAP = RuleContext(ROOM, has_pose=True, has_floor=True, image_height_px=480)
+NOMAP = RuleContext(None, has_pose=True, has_floor=True, image_height_px=480)
+
+
+def test_defaults_file_matches_the_dataclass() -> None:
+    a, b = RulesConfig.default_file(), RulesConfig()
+    assert {k: v for k, v in vars(a).items() if k != "source"} == {
+        k: v for k, v in vars(b).items() if k != "source"
+    }
+
+
+def test_thing_on_the_floor_is_high() -> None:
+    sev, reason, rule = judge(_obj(), CFG, MAP)
+    assert sev is Severity.HIGH and rule == "category"
+    assert reason == "book/paper object on the floor"
+
+
+def test_animal_is_moderate() -> None:
+    sev, reason, _ = judge(_obj("cat", "animal", size=(0.45, 0.25, 0.3)), CFG, MAP)
+    assert sev is Severity.MODERATE and reason == "animal on the floor: it moves"
+
+
+def test_object_on_a_table_is_discarded() -> None:
+    sev, reason, rule = judge(_obj("cup", "bottle/cup", bottom=0.72, top=0.8), CFG, MAP)
+    assert sev is Severity.NONE and rule == "height"
+    assert reason == "bottom 0.72 m above the floor (> 0.15): on a table or shelf"
+    # just below the threshold it stays
+    assert judge(_obj(bottom=0.14), CFG, MAP)[0] is Severity.HIGH
+
+
+def test_object_on_occupied_cells_is_a_fixed_part() -> None:
+    sev, reason, rule = judge(_obj("box", "other", world=(3.0, -1.2, 0.4)), CFG, MAP)
+    assert sev is Severity.NONE and rule == "map"
+    assert "100% of its footprint on occupied map cells" in reason
+
+
+def test_furniture_by_the_wall_is_normal_and_mid_room_is_moderate() -> None:
+    chair = dict(label="chair", category="furniture", size=(0.5, 0.9, 0.5))  # RGB: w, h, d
+    # 0.5 m chair centred 0.55 m from the inner face of the x=0 wall (face at 0.05)
+    sev, reason, rule = judge(_obj(world=(0.6, 0.0, 0.4), **chair), CFG, MAP)
+    assert sev is Severity.NONE and rule == "furniture"
+    assert reason == "furniture 0.30 m from a wall (<= 0.5): normal"
+    sev, reason, _ = judge(_obj(world=(2.0, 0.0, 0.4), **chair), CFG, MAP)
+    assert sev is Severity.MODERATE
+    # nearest occupied cell: the mapped cabinet corner, 1.10 m from the cell centre
+    assert reason == "furniture in mid-room (0.85 m from the nearest wall)"
+
+
+def test_without_a_map_the_map_rules_are_reported_not_applied() -> None:
+    hazards, _ruled_out, warnings = apply_rules(
+        [_obj("box", "other", world=(3.0, -1.2, 0.4))], CFG, NOMAP
+    )
+    assert len(hazards) == 1 and hazards[0].severity is Severity.HIGH
+    assert any("no semantic map" in w for w in warnings)
+    sev, reason, _ = judge(_obj("chair", "furniture"), CFG, NOMAP)
+    assert sev is Severity.MODERATE and "no map" in reason
+    # A map but no pose: also not applied, and said so.
+    _, _, w2 = apply_rules([], CFG, RuleContext(ROOM, has_pose=False, has_floor=True))
+    assert any("no camera pose" in w for w in w2)
+    _, _, w3 = apply_rules([], CFG, RuleContext(ROOM, has_pose=True, has_floor=False))
+    assert any("no floor plane" in w for w in w3)
+
+
+def test_person_standing_is_ruled_out_lying_is_critical() -> None:
+    standing = _obj("person", "person", bottom=0.0, top=1.7, bbox=(300, 50, 360, 400))
+    sev, reason, _ = judge(standing, CFG, MAP)
+    assert (
+        sev is Severity.NONE
+        and reason == "person not lying (top 1.70 m above the floor): not a trip hazard"
+    )
+    lying = _obj("person", "person", bottom=0.0, top=0.35, bbox=(200, 300, 450, 380))
+    sev, reason, _ = judge(lying, CFG, MAP)
+    assert sev is Severity.CRITICAL
+    assert reason == "person lying on the floor (top 0.35 m above the floor (<= 0.6)): a fall"
+    # Unknown heights (no depth, no floor): the box shape decides.
+    flat = _obj(
+        "person", "person", bottom=float("nan"), top=float("nan"), bbox=(100, 300, 400, 400)
+    )
+    assert judge(flat, CFG, MAP)[0] is Severity.CRITICAL
+    tall = _obj("person", "person", bottom=float("nan"), top=float("nan"), bbox=(100, 0, 200, 400))
+    assert judge(tall, CFG, MAP)[0] is Severity.NONE
+    # Cut by the top image edge: the measured top is not the person's top, use the box.
+    legs = _obj("person", "person", bottom=0.0, top=0.5, bbox=(300, 0, 360, 300))
+    assert judge(legs, CFG, MAP)[0] is Severity.NONE
+
+
+def test_apply_rules_every_object_has_a_reason_and_order() -> None:
+    objs = [
+        _obj("cat", "animal", world=(1.5, 0.5, 0.1)),
+        _obj("cup", "bottle/cup", bottom=0.7),
+        _obj("book", "book/paper"),
+    ]
+    for i, o in enumerate(objs, 1):
+        o.id = i
+    hazards, ruled_out, warnings = apply_rules(objs, CFG, MAP)
+    assert [h.label for h in hazards] == ["book", "cat"]  # high before moderate
+    assert [h.label for h in ruled_out] == ["cup"]
+    assert all(h.reason for h in hazards + ruled_out)
+    assert warnings == []
+    assert hazards[0].extra["rule"] == "category"
+
+
+def test_user_rule_file_overrides(tmp_path: Path) -> None:
+    p = tmp_path / "rules.toml"
+    p.write_text(
+        '[height]\nmax_bottom_height_m = 0.8\n[severity]\ndefault = "moderate"\n'
+        '[severity.by_category]\nanimal = "high"\n'
+    )
+    cfg = RulesConfig.from_file(p)
+    assert cfg.max_bottom_height_m == 0.8 and cfg.default is Severity.MODERATE
+    assert cfg.by_category["animal"] is Severity.HIGH
+    assert cfg.furniture_wall_distance_m == 0.5  # untouched default
+    assert judge(_obj("cup", "bottle/cup", bottom=0.72), cfg, MAP)[0] is Severity.MODERATE
+
+
+@pytest.mark.parametrize(
+    ("text", "problem"),
+    [
+        ("[height]\nmax_bottom = 1\n", "unknown rule parameter"),
+        ("[colour]\na = 1\n", "unknown rules section"),
+        ('[severity]\ndefault = "deadly"\n', "unknown severity"),
+        ('[severity.by_category]\nunicorn = "high"\n', "unknown category"),
+        ('[height]\nmax_bottom_height_m = "high"\n', "must be a number"),
+        ("[height\n", "cannot read the rules file"),
+    ],
+)
+def test_bad_rule_files(tmp_path: Path, text: str, problem: str) -> None:
+    p = tmp_path / "rules.toml"
+    p.write_text(text)
+    with pytest.raises(InputError, match=problem):
+        RulesConfig.from_file(p)
+
+
+def test_missing_rule_file() -> None:
+    with pytest.raises(InputError, match="rules file not found"):
+        RulesConfig.from_file("/nonexistent/rules.toml")

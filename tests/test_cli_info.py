@@ -105,3 +105,17 @@ def test_info_bad_inline_camera(tmp_path, capsys):
     assert main(["info", str(_folder(tmp_path)), "--camera", "525,525,319.5"]) == 2
     err = capsys.readouterr().err
     assert "--camera: expected a file or fx,fy,cx,cy,width,height" in err
+
+
+@pytest.mark.parametrize("fmt", ["ros1", "ros2-mcap"])
+def test_open_source_and_info_hand_bags_to_the_rosbag_reader(tmp_path, capsys, fmt):
+    from bagtools import T0_S, BagSpec, write_bag
+    from fallguard.io import FrameSource, open_source
+
+    times = [T0_S + 0.05 + i / 15.0 for i in range(4)]
+    bag = write_bag(tmp_path / ("rec.bag" if fmt == "ros1" else "rec"), BagSpec(times), fmt)
+    src = open_source(bag)
+    assert isinstance(src, FrameSource) and src.kind == "rosbag" and len(src) == 4
+    assert main(["info", str(bag), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["kind"] == "rosbag" and info["frames"] == 4 and info["resolution"] == "80x60"

@@ -34,6 +34,7 @@ def test_info_text(tmp_path, capsys):
     assert "intrinsics: fx=70.000 fy=71.000 cx=31.500 cy=23.500 64x48" in out
     assert f"intrinsics from: {tmp_path / 'camera.json'}" in out
     assert "poses: 1" in out and "ground truth files: 1" in out
+    assert "depth without color: none" in out
     assert "depth m: min 0.800  median 1.200  max 1.600 m  (75.0% valid, first 2 frames)" in out
 
 

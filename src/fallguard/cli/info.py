@@ -89,7 +89,7 @@ def _format(info: dict[str, object]) -> str:
                 f"{info.get('sampled_frames')} frames)"
             )
         elif isinstance(value, list):
-            value = ", ".join(str(v) for v in value)
+            value = ", ".join(str(v) for v in value) or "none"
         lines.append(f"{key.replace('_', ' ')}: {value}")
     return "\n".join(lines)
 

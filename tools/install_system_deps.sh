@@ -18,6 +18,8 @@ ROS_PACKAGES=(
     python3-sensor-msgs
     python3-geometry-msgs
     python3-visualization-msgs
+    # Model tests: yolov3-spp.cfg, coco.names and dog.jpg under /usr/share/darknet.
+    darknet
 )
 
 missing=()

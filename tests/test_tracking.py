@@ -93,6 +93,22 @@ def test_separate_hazards_get_separate_ids():
     assert hm.tracks[2].label == "dog"
 
 
+def test_flickering_category_keeps_the_id_and_takes_the_majority():
+    hm = HazardMap(CFG)
+    cats = ["other", "bag/container", "other", "other", "bag/container"]
+    ids = [
+        hm.update([hazard(category=c)], frame_from(t_s=i)).track_ids[0] for i, c in enumerate(cats)
+    ]
+    assert len(set(ids)) == 1 and hm.tracks[0].category == "other"
+    # With a prohibitive penalty, categories never mix.
+    strict = HazardMap(HazardMapConfig(category_mismatch_penalty_m=1.0))
+    ids = [
+        strict.update([hazard(category=c)], frame_from(t_s=i)).track_ids[0]
+        for i, c in enumerate(cats[:2])
+    ]
+    assert ids[0] != ids[1]
+
+
 def test_alarm_on_confirmation_of_high_and_on_raise():
     hm = HazardMap(CFG)
     alarms = []

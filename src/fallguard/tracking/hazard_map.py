@@ -3,9 +3,11 @@
 Per frame (:meth:`HazardMap.update`):
 
 1. Detections (hazards with a world position and a severity above ``none``) are matched
-   to live tracks of the same category by world distance, closest pairs first, within
-   ``match_radius_m``. A match updates the track (position mean, label, severity); an
-   unmatched detection starts a new track (``appeared``).
+   to live tracks by world distance plus ``category_mismatch_penalty_m`` when the
+   categories differ (the classifier's category of one object can flicker between
+   frames), closest pairs first, within ``match_radius_m``. A match updates the track
+   (position mean, label, severity, category by majority vote); an unmatched detection
+   starts a new track (``appeared``).
 2. A track seen in ``confirm_after_frames`` frames is ``confirmed``. A change of
    severity is ``severity_changed``. A confirmed track that becomes, or a track that is
    confirmed as, ``high``/``critical`` raises an ``alarm``.
@@ -45,6 +47,9 @@ class HazardMapConfig:
 
     #: Largest world distance between a detection and the track it updates.
     match_radius_m: float = 0.4
+    #: Added to the distance of a detection to a track of another category (a value of
+    #: ``match_radius_m`` or more only ever matches the same category).
+    category_mismatch_penalty_m: float = 0.2
     #: N: frames a hazard must be detected in before it is confirmed (and may alarm).
     confirm_after_frames: int = 3
     #: M: consecutive frames its place must be seen empty before it is cleared.
@@ -150,6 +155,7 @@ def _is_alarm_severity(severity: Severity) -> bool:
 class _TrackState:
     track: TrackedHazard
     positions: list[np.ndarray]
+    category_votes: dict[str, int]
 
 
 @dataclass
@@ -190,7 +196,9 @@ class HazardMap:
         self._next_id = 1
         if store is not None:
             for t in store.load("live"):
-                self._tracks[t.track_id] = _TrackState(t, [np.asarray(t.position_world, float)])
+                self._tracks[t.track_id] = _TrackState(
+                    t, [np.asarray(t.position_world, float)], {t.category: t.seen_count}
+                )
             self._next_id = store.next_track_id()
             if self._tracks:
                 log.info(
@@ -228,14 +236,14 @@ class HazardMap:
             for i, h in enumerate(hazards)
             if h.position_world is not None and h.severity is not Severity.NONE
         ]
-        # Candidate (distance, detection, track) pairs of the same category, closest first.
+        # Candidate (distance, detection, track) pairs, closest first.
         pairs: list[tuple[float, int, int]] = []
         for i in det_idx:
             p = np.asarray(hazards[i].position_world, float)
             for tid, st in self._tracks.items():
-                if st.track.category != hazards[i].category:
-                    continue
                 dist = float(np.linalg.norm(p - np.asarray(st.track.position_world)))
+                if st.track.category != hazards[i].category:
+                    dist += cfg.category_mismatch_penalty_m
                 if dist <= cfg.match_radius_m:
                     pairs.append((dist, i, tid))
         matched_tracks: set[int] = set()
@@ -303,7 +311,7 @@ class HazardMap:
             reason=h.reason,
             last_frame_id=frame_id,
         )
-        self._tracks[tid] = _TrackState(track, [p])
+        self._tracks[tid] = _TrackState(track, [p], {h.category: 1})
         events = [self._event("appeared", track, t_s, frame_id)]
         events += self._maybe_confirm(track, t_s, frame_id)
         return tid, events
@@ -319,6 +327,11 @@ class HazardMap:
         t.last_seen_s = t_s
         t.last_frame_id = frame_id
         t.label, t.reason = h.label, h.reason
+        st.category_votes[h.category] = st.category_votes.get(h.category, 0) + 1
+        # Majority category; a tie keeps the current one.
+        best = max(st.category_votes.values())
+        if st.category_votes.get(t.category, 0) < best:
+            t.category = max(st.category_votes, key=lambda c: st.category_votes[c])
         events: list[HazardEvent] = []
         if h.severity is not t.severity:
             old, t.severity = t.severity, h.severity

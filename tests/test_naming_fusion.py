@@ -158,10 +158,16 @@ def test_fusion_label_conflict_higher_confidence_wins() -> None:
     )
     f = fuse([rgb], [dep])[0]
     assert (f.label, f.category) == ("sandal", "footwear")
-    assert "classifier 'sandal' footwear 0.90 > detector 'cat' 0.40" in f.label_rule
-    # The detector wins when it is the more confident one.
-    f2 = fuse([rgb], [dep], FusionConfig(classifier_weight=0.4))[0]
+    assert "classifier 'sandal' footwear 0.90 (>= 0.6) overrides detector 'cat' 0.40" in (
+        f.label_rule
+    )
+    # The detector's label stays when the classifier is not sure enough.
+    f2 = fuse([rgb], [dep], FusionConfig(classifier_override_probability=0.95))[0]
     assert (f2.label, f2.category) == ("cat", "animal")
+    assert "kept over classifier 'sandal'" in f2.label_rule
+    # ... or when the detector is more confident than the classifier.
+    strong = _loc((100, 100, 200, 200), [0.0, 0.3, 2.0], name="cat", score=0.95)
+    assert fuse([strong], [dep])[0].label == "cat"
 
 
 def test_fusion_absorbs_two_depth_pieces_of_one_object() -> None:

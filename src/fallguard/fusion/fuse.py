@@ -15,13 +15,16 @@ object (IoU >= ``duplicate_iou``, left by per-class NMS) are reduced to the best
 
 Label rule (the better-supported label)
 ---------------------------------------
-- If the detector's and the classifier's labels fall in the same ontology category,
-  the merged object takes the detector's label (a COCO label names the whole object
-  from a box around all of it; the classifier saw a 3x crop with context), and the
-  score is the larger of the two.
-- If they disagree, the label with the higher confidence wins: detector score
-  against the classifier's summed category probability times ``classifier_weight``.
-- A depth object that was not classified leaves the detector's label.
+The detector's label is preferred: it was given to a box around the whole object by a
+model that only reports above its score threshold, whereas the classifier saw a crop
+three times the object's size, mostly context, and spreads its probability over 1000
+classes (its probabilities are not comparable to a detector score).
+- If both labels fall in the same ontology category, the detector's label is kept
+  (``cat`` rather than ``tabby``) and the score is the larger of the two.
+- If they disagree, the classifier's label replaces the detector's only when its summed
+  category probability is at least ``classifier_override_probability`` and higher than
+  the detector's score; otherwise the detector's label stays.
+- A depth piece that was not classified leaves the detector's label.
 The rule applied is written to ``label_rule`` so every verdict can be explained.
 
 Geometry of a merged object: the depth centroid (measured from the object's own points)
@@ -54,15 +57,16 @@ class FusionConfig:
         Largest 3D distance between the two positions of one object.
     duplicate_iou : float
         RGB boxes overlapping by this IoU are the same object (different classes).
-    classifier_weight : float
-        Weight of the classifier's confidence against the detector's in label conflicts.
+    classifier_override_probability : float
+        Least summed category probability with which the classifier's label replaces a
+        disagreeing detector label (it must also beat the detector's score).
     """
 
     min_box_overlap: float = 0.3
     min_box_overlap_no_3d: float = 0.6
     max_distance_m: float = 0.35
     duplicate_iou: float = 0.7
-    classifier_weight: float = 1.0
+    classifier_override_probability: float = 0.6
 
 
 @dataclass
@@ -106,6 +110,14 @@ class FusedObject:
     rgb: LocalizedDetection | None = None
     depth: list[NamedDepthObject] = field(default_factory=list)
     duplicates: list[LocalizedDetection] = field(default_factory=list)
+
+    @property
+    def footprint_world_xy_m(self) -> np.ndarray | None:
+        """World (x, y) of the depth pieces' points, (N, 2), when the pipeline stored them
+        in ``DepthObject.extra["points_world_xy_m"]``; None otherwise."""
+        pts = [d.obj.extra.get("points_world_xy_m") for d in self.depth]
+        pts = [np.asarray(p) for p in pts if p is not None]
+        return np.concatenate(pts, axis=0) if pts else None
 
     @property
     def mask(self) -> np.ndarray | None:
@@ -180,7 +192,8 @@ def _label(rgb: LocalizedDetection, parts: list[NamedDepthObject], cfg: FusionCo
     rgb_cat = category_of(det.class_name)
     named = [p for p in parts if p.labels]
     if not named:
-        return det.class_name, rgb_cat, det.score, "detector label (depth object not classified)"
+        why = parts[0].note if parts else ""
+        return det.class_name, rgb_cat, det.score, f"detector label ({why or 'no depth label'})"
     best = max(named, key=lambda p: p.obj.n_points)  # the largest piece speaks for the object
     if best.category == rgb_cat:
         return (
@@ -189,26 +202,39 @@ def _label(rgb: LocalizedDetection, parts: list[NamedDepthObject], cfg: FusionCo
             max(det.score, best.score),
             f"detector '{det.class_name}' and classifier '{best.label}' agree on {rgb_cat}",
         )
-    cls_conf = best.score * cfg.classifier_weight
-    if det.score >= cls_conf:
+    if best.score >= cfg.classifier_override_probability and best.score > det.score:
         return (
-            det.class_name,
-            rgb_cat,
-            det.score,
-            f"detector '{det.class_name}' {det.score:.2f} >= classifier '{best.label}' "
-            f"{best.category} {cls_conf:.2f}",
+            best.label,
+            best.category,
+            best.score,
+            f"classifier '{best.label}' {best.category} {best.score:.2f} (>= "
+            f"{cfg.classifier_override_probability}) overrides detector '{det.class_name}' "
+            f"{det.score:.2f}",
         )
     return (
-        best.label,
-        best.category,
-        best.score,
-        f"classifier '{best.label}' {best.category} {cls_conf:.2f} > detector "
-        f"'{det.class_name}' {det.score:.2f}",
+        det.class_name,
+        rgb_cat,
+        det.score,
+        f"detector '{det.class_name}' {det.score:.2f} kept over classifier '{best.label}' "
+        f"{best.category} {best.score:.2f} (< {cfg.classifier_override_probability} or "
+        "below the detector)",
     )
 
 
 def _nanq(v: float | None) -> float:
     return float("nan") if v is None else float(v)
+
+
+def match_depth_objects(
+    rgb_kept: list[LocalizedDetection], named: list[NamedDepthObject], cfg: FusionConfig
+) -> list[int]:
+    """Index into ``rgb_kept`` of the detection each depth object belongs to, or -1."""
+    out = []
+    for dep in named:
+        scores = [_same_object(r, dep, cfg) for r in rgb_kept]
+        best = int(np.argmax(scores)) if scores else -1
+        out.append(best if best >= 0 and scores[best] >= 0 else -1)
+    return out
 
 
 def fuse(
@@ -233,10 +259,8 @@ def fuse(
     rgb_kept, dropped = dedupe_detections(localized, cfg.duplicate_iou)
     assigned: dict[int, list[NamedDepthObject]] = {i: [] for i in range(len(rgb_kept))}
     depth_only: list[NamedDepthObject] = []
-    for dep in named:
-        scores = [_same_object(r, dep, cfg) for r in rgb_kept]
-        best = int(np.argmax(scores)) if scores else -1
-        if best >= 0 and scores[best] >= 0:
+    for dep, best in zip(named, match_depth_objects(rgb_kept, named, cfg), strict=True):
+        if best >= 0:
             assigned[best].append(dep)
         else:
             depth_only.append(dep)

@@ -33,6 +33,7 @@ class RulesConfig:
 
     max_bottom_height_m: float = 0.15
     fixed_part_min_occupied_fraction: float = 0.5
+    map_tolerance_m: float = 0.1
     furniture_wall_distance_m: float = 0.5
     min_footprint_m: float = 0.05
     lying_max_top_height_m: float = 0.6
@@ -188,7 +189,11 @@ def judge(obj: FusedObject, cfg: RulesConfig, ctx: RuleContext) -> tuple[Severit
         assert ctx.semantic_map is not None and obj.position_world_m is not None
         xy = np.asarray(obj.position_world_m[:2], dtype=np.float64)
         size = _footprint(obj, cfg)
-        frac = ctx.semantic_map.occupied_fraction(xy, size)
+        pts = obj.footprint_world_xy_m
+        if pts is not None and len(pts):
+            frac = ctx.semantic_map.occupied_fraction_points(pts, cfg.map_tolerance_m)
+        else:
+            frac = ctx.semantic_map.occupied_fraction(xy, size)
         if frac >= cfg.fixed_part_min_occupied_fraction:
             return (
                 Severity.NONE,

@@ -108,6 +108,19 @@ class SemanticMap:
         states = self.cell_state(np.stack([gx, gy], axis=-1))
         return float(np.mean(states == OCCUPIED))
 
+    def occupied_fraction_points(
+        self, points_xy_world_m: np.ndarray, tolerance_m: float = 0.0
+    ) -> float:
+        """Fraction of world points (N, 2) within ``tolerance_m`` of an occupied cell.
+
+        The tolerance absorbs small errors of the pose and of the map; points outside
+        the map count as not occupied.
+        """
+        pts = np.asarray(points_xy_world_m, dtype=np.float64).reshape(-1, 2)
+        if pts.shape[0] == 0:
+            return 0.0
+        return float(np.mean(self.distance_to_occupied(pts) <= tolerance_m))
+
     def distance_to_occupied(self, xy_world_m: np.ndarray) -> np.ndarray:
         """Distance (m) from world points to the nearest occupied cell; inf outside the map."""
         row, col, inside = self.world_to_cell(xy_world_m)

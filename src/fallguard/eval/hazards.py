@@ -1,0 +1,385 @@
+"""``fallguard eval hazards``: hazard recall/precision and localization error with exact truth.
+
+Data: simulated random clutter scenes (``--scenes N``, rendered on the fly with sensor
+noise), the paper scene (``--paper``), or a folder of frames with ground truth in the
+simulator's format (``DIR/NAME_color.png``, ``NAME_depth.png``, ``camera.json``,
+``NAME_pose.json``, ``NAME_gt.json`` + ``NAME_label.png``).
+
+Truth
+-----
+- The semantic map of each frame is built from its truth: the footprints of the walls
+  and furniture (kinds "wall" and "furniture"), as a robot's map of the home would hold.
+- Hazards that should be reported: the visible objects on the floor (kind "object"),
+  parts of one thing merged by their ``group`` (a cord belongs to its power adapter),
+  with at least ``--min-visible-px`` pixels and within ``--max-range`` metres.
+  Expected severity: ``moderate`` for animals, ``high`` for the rest.
+- A reported hazard matches a truth thing when its box covers it (intersection over the
+  smaller box >= 0.5, one-to-one, best first). Recall = matched things / things;
+  precision = matched hazards / reported hazards; severity accuracy over the matches.
+
+Localization error
+------------------
+For every visible truth object whose box (the truth box: an ideal detector) holds valid
+depth, each RGB-path method is run and its position compared with the mean of the
+object's exact visible surface points (what a surface measurement can reach), reported by
+method and by distance bin; also the floor-ray fallback (depth ignored) against the
+object's floor contact point, and the depth path's centroid of each matched depth object
+(mask IoU >= 0.3) against the same visible-surface mean.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fallguard.errors import InputError
+from fallguard.hazards.semantic_map import SemanticMap, map_from_boxes
+from fallguard.hazards.types import Severity
+
+MATCH_OVERLAP = 0.5
+DEPTH_MASK_IOU = 0.3
+DISTANCE_BINS_M = ((0.5, 1.0), (1.0, 2.0), (2.0, 3.0), (3.0, 4.5))
+MIN_VISIBLE_PX = 150
+MAX_RANGE_M = 3.5
+MAP_RESOLUTION_M = 0.05
+MAP_MARGIN_M = 0.5
+
+
+def map_from_truth(truth: Any, resolution_m: float = MAP_RESOLUTION_M) -> SemanticMap | None:
+    """Occupancy map of a simulated frame: wall and furniture footprints occupied.
+
+    Parameters
+    ----------
+    truth : fallguard.sim.GroundTruth
+    """
+    boxes = []
+    for inst in truth.instances:
+        if inst.kind not in ("wall", "furniture") or inst.centroid_world_m is None:
+            continue
+        c, e = inst.centroid_world_m, inst.extent_world_m
+        boxes.append(((float(c[0]), float(c[1])), (float(e[0]), float(e[1]))))
+    if not boxes:
+        return None
+    lo = np.min([np.subtract(c, np.divide(s, 2)) for c, s in boxes], axis=0) - MAP_MARGIN_M
+    hi = np.max([np.add(c, np.divide(s, 2)) for c, s in boxes], axis=0) + MAP_MARGIN_M
+    return map_from_boxes(boxes, (lo[0], lo[1], hi[0], hi[1]), resolution_m, "simulation truth")
+
+
+@dataclass
+class TruthThing:
+    """One physical thing of the truth (instances of one group merged)."""
+
+    name: str
+    category: str
+    bbox_px: tuple[float, float, float, float]
+    distance_m: float
+    visible_px: int
+    ids: list[int]
+
+    @property
+    def expected(self) -> Severity:
+        return Severity.MODERATE if self.category == "animal" else Severity.HIGH
+
+
+def truth_things(truth: Any, min_visible_px: int, max_range_m: float) -> list[TruthThing]:
+    """The hazards a perfect system reports in a frame (see the module doc)."""
+    groups: dict[str, list[Any]] = {}
+    for inst in truth.objects():
+        groups.setdefault(inst.group or f"{inst.name}#{inst.id}", []).append(inst)
+    out = []
+    for members in groups.values():
+        vis = [m for m in members if m.bbox_px is not None and m.visible_px > 0]
+        if not vis:
+            continue
+        main = max(members, key=lambda m: (m.group == "" or m.name == m.group, m.visible_px))
+        x0 = min(m.bbox_px[0] for m in vis)
+        y0 = min(m.bbox_px[1] for m in vis)
+        x1 = max(m.bbox_px[2] for m in vis)
+        y1 = max(m.bbox_px[3] for m in vis)
+        px = sum(m.visible_px for m in vis)
+        dist = min(float(m.distance_m) for m in vis)
+        if px < min_visible_px or dist > max_range_m:
+            continue
+        out.append(
+            TruthThing(main.name, main.category, (x0, y0, x1, y1), dist, px, [m.id for m in vis])
+        )
+    return out
+
+
+def _overlap_min(a, b) -> float:
+    w = min(a[2], b[2]) - max(a[0], b[0])
+    h = min(a[3], b[3]) - max(a[1], b[1])
+    inter = max(0.0, w) * max(0.0, h)
+    small = min((a[2] - a[0]) * (a[3] - a[1]), (b[2] - b[0]) * (b[3] - b[1]))
+    return inter / small if small > 0 else 0.0
+
+
+@dataclass
+class FrameHazardScore:
+    frame_id: str
+    n_truth: int
+    n_reported: int
+    matched: int
+    severity_correct: int
+    missed: list[str] = field(default_factory=list)
+    false: list[str] = field(default_factory=list)
+    timings_ms: dict[str, float] = field(default_factory=dict)
+
+
+def score_hazards(frame_id: str, result: Any, things: list[TruthThing]) -> FrameHazardScore:
+    """Match reported hazards to truth things (greedy, best overlap first)."""
+    pairs = []
+    for i, h in enumerate(result.hazards):
+        for j, t in enumerate(things):
+            ov = _overlap_min(h.bbox_px, t.bbox_px)
+            if ov >= MATCH_OVERLAP:
+                pairs.append((ov, i, j))
+    pairs.sort(reverse=True)
+    used_h: set[int] = set()
+    used_t: set[int] = set()
+    sev_ok = 0
+    for _ov, i, j in pairs:
+        if i in used_h or j in used_t:
+            continue
+        used_h.add(i)
+        used_t.add(j)
+        sev_ok += int(result.hazards[i].severity is things[j].expected)
+    return FrameHazardScore(
+        frame_id=frame_id,
+        n_truth=len(things),
+        n_reported=len(result.hazards),
+        matched=len(used_t),
+        severity_correct=sev_ok,
+        missed=[t.name for j, t in enumerate(things) if j not in used_t],
+        false=[f"{h.label} ({h.sources})" for i, h in enumerate(result.hazards) if i not in used_h],
+        timings_ms=dict(result.timings_ms),
+    )
+
+
+def _bin(distance_m: float) -> str | None:
+    for lo, hi in DISTANCE_BINS_M:
+        if lo <= distance_m < hi:
+            return f"{lo:g}-{hi:g} m"
+    return None
+
+
+def localization_errors(frame: Any, truth: Any, floor: Any, depth_objects: list[Any], config):
+    """Per-sample errors (m): [(path/method, distance bin, error_m)] for one frame."""
+    from fallguard.models.types import Detection2D
+    from fallguard.rgb.localize import METHODS, localize_detection
+
+    rows: list[tuple[str, str, float]] = []
+    for inst in truth.objects():
+        if inst.bbox_px is None or inst.visible_centroid_camera_m is None:
+            continue
+        b = _bin(float(np.linalg.norm(inst.visible_centroid_camera_m)))
+        if b is None or inst.valid_depth_px < config.min_points:
+            continue
+        det = Detection2D(tuple(float(v) for v in inst.bbox_px), -1, inst.name, 1.0)
+        ref = np.asarray(inst.visible_centroid_camera_m)
+        for m in METHODS:
+            loc = localize_detection(
+                det, frame.depth_m, frame.intrinsics, replace(config, method=m), floor
+            )
+            if loc.position_camera_m is not None and not loc.fallback:
+                rows.append((f"rgb/{m}", b, float(np.linalg.norm(loc.position_camera_m - ref))))
+        loc = localize_detection(det, None, frame.intrinsics, config, floor, frame.T_world_camera)
+        if loc.position_camera_m is not None and inst.centroid_world_m is not None:
+            # The floor ray aims at the contact point: the centroid dropped onto the floor.
+            contact_w = np.array([inst.centroid_world_m[0], inst.centroid_world_m[1], 0.0])
+            from fallguard.geometry import invert_transform, transform_points
+
+            contact_c = transform_points(invert_transform(truth.T_world_camera), contact_w)
+            rows.append(
+                ("rgb/floor_ray", b, float(np.linalg.norm(loc.position_camera_m - contact_c)))
+            )
+    if truth.instance_id is not None:
+        for obj in depth_objects:
+            ids, counts = np.unique(truth.instance_id[obj.mask], return_counts=True)
+            if ids.size == 0:
+                continue
+            iid = int(ids[np.argmax(counts)])
+            inst = next((i for i in truth.instances if i.id == iid), None)
+            if inst is None or inst.kind != "object" or inst.visible_centroid_camera_m is None:
+                continue
+            gt_mask = truth.instance_id == iid
+            iou = (obj.mask & gt_mask).sum() / max(1, (obj.mask | gt_mask).sum())
+            b = _bin(float(np.linalg.norm(inst.visible_centroid_camera_m)))
+            if iou < DEPTH_MASK_IOU or b is None:
+                continue
+            err = float(np.linalg.norm(obj.centroid_camera_m - inst.visible_centroid_camera_m))
+            rows.append(("depth/centroid", b, err))
+    return rows
+
+
+def _summarize_errors(rows: list[tuple[str, str, float]]) -> dict[str, dict[str, Any]]:
+    out: dict[str, dict[str, Any]] = {}
+    for method in sorted({r[0] for r in rows}):
+        per: dict[str, Any] = {}
+        for b in [f"{lo:g}-{hi:g} m" for lo, hi in DISTANCE_BINS_M] + ["all"]:
+            e = [r[2] for r in rows if r[0] == method and (b == "all" or r[1] == b)]
+            if e:
+                a = np.asarray(e)
+                per[b] = {
+                    "n": len(e),
+                    "median_cm": round(float(np.median(a)) * 100, 2),
+                    "mean_cm": round(float(a.mean()) * 100, 2),
+                    "p90_cm": round(float(np.quantile(a, 0.9)) * 100, 2),
+                }
+        out[method] = per
+    return out
+
+
+def _sim_frames(n_scenes: int, seed0: int, paper: bool):
+    from fallguard.sim import NoiseModel, paper_scene, random_scene, render
+
+    if paper:
+        frame, truth = render(paper_scene(), noise=NoiseModel(), seed=seed0)
+        frame.frame_id = frame.frame_id or "paper_scene"
+        yield frame, truth
+    for k in range(n_scenes):
+        frame, truth = render(random_scene(seed0 + k), noise=NoiseModel(), seed=seed0 + k)
+        frame.frame_id = f"random_{seed0 + k}"
+        yield frame, truth
+
+
+def _folder_frames(folder: Path):
+    from fallguard.io import open_source
+    from fallguard.sim import read_ground_truth
+
+    gts = sorted(folder.glob("*_gt.json"))
+    if not gts:
+        raise InputError(folder, "no NAME_gt.json ground-truth files")
+    by_name = {p.name[: -len("_gt.json")]: p for p in gts}
+    for frame in open_source(folder):
+        gt = by_name.get(frame.frame_id)
+        if gt is None:
+            continue
+        yield frame, read_ground_truth(gt)
+
+
+def evaluate(
+    frames,
+    pipeline_config,
+    min_visible_px: int = MIN_VISIBLE_PX,
+    max_range_m: float = MAX_RANGE_M,
+    use_map: bool = True,
+    progress: bool = False,
+) -> dict[str, Any]:
+    """Run the pipeline on (frame, truth) pairs and score it; the JSON-able report."""
+    from fallguard.pipeline import Pipeline
+
+    pipe = Pipeline(pipeline_config)
+    scores: list[FrameHazardScore] = []
+    loc_rows: list[tuple[str, str, float]] = []
+    for frame, truth in frames:
+        pipe.semantic_map = map_from_truth(truth) if use_map else None
+        result = pipe.process(frame)
+        things = truth_things(truth, min_visible_px, max_range_m)
+        s = score_hazards(frame.frame_id, result, things)
+        scores.append(s)
+        if frame.depth_m is not None:
+            from fallguard.depth.obstacles import detect_obstacles
+
+            floor, objs = detect_obstacles(frame, pipeline_config.depth)
+            loc_rows += localization_errors(frame, truth, floor, objs, pipeline_config.localization)
+        if progress:
+            print(
+                f"  {s.frame_id}: truth {s.n_truth} reported {s.n_reported} matched {s.matched}"
+                f"{' missed ' + ', '.join(s.missed) if s.missed else ''}"
+                f"{' false ' + ', '.join(s.false) if s.false else ''}",
+                flush=True,
+            )
+    n_truth = sum(s.n_truth for s in scores)
+    n_rep = sum(s.n_reported for s in scores)
+    matched = sum(s.matched for s in scores)
+    totals = [s.timings_ms.get("total", float("nan")) for s in scores]
+    return {
+        "frames": len(scores),
+        "truth_hazards": n_truth,
+        "reported_hazards": n_rep,
+        "matched": matched,
+        "recall": matched / n_truth if n_truth else float("nan"),
+        "precision": matched / n_rep if n_rep else float("nan"),
+        "severity_accuracy": sum(s.severity_correct for s in scores) / matched
+        if matched
+        else float("nan"),
+        "false_per_frame": (n_rep - matched) / max(1, len(scores)),
+        "missed_by_name": _count(n for s in scores for n in s.missed),
+        "false_by_label": _count(f.split(" (")[0] for s in scores for f in s.false),
+        "median_total_ms": statistics.median(totals) if totals else float("nan"),
+        "localization": _summarize_errors(loc_rows),
+        "per_frame": [s.__dict__ for s in scores],
+    }
+
+
+def _count(items) -> dict[str, int]:
+    out: dict[str, int] = {}
+    for i in items:
+        out[i] = out.get(i, 0) + 1
+    return dict(sorted(out.items(), key=lambda kv: -kv[1]))
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("folder", nargs="?", type=Path, help="frames with NAME_gt.json truth")
+    parser.add_argument("--scenes", type=int, default=20, help="random simulated scenes (20)")
+    parser.add_argument("--seed", type=int, default=1000, help="first scene seed (1000)")
+    parser.add_argument("--paper", action="store_true", help="also the paper scene")
+    parser.add_argument("--config", type=Path, help="pipeline config TOML")
+    parser.add_argument("--no-map", action="store_true", help="judge without the semantic map")
+    parser.add_argument("--min-visible-px", type=int, default=MIN_VISIBLE_PX)
+    parser.add_argument("--max-range", type=float, default=MAX_RANGE_M)
+    parser.add_argument("--json", action="store_true", help="print the report as JSON")
+    parser.add_argument("--out", type=Path, help="also write the JSON report here")
+
+
+def run(args: argparse.Namespace) -> int:
+    from fallguard.pipeline import PipelineConfig
+
+    cfg = PipelineConfig.from_file(args.config) if args.config else PipelineConfig()
+    if args.folder is not None:
+        if not args.folder.is_dir():
+            raise InputError(args.folder, "not a folder")
+        frames = _folder_frames(args.folder)
+    else:
+        frames = _sim_frames(args.scenes, args.seed, args.paper)
+    report = evaluate(
+        frames, cfg, args.min_visible_px, args.max_range, not args.no_map, not args.json
+    )
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(report, indent=1, default=float) + "\n")
+    if args.json:
+        print(json.dumps(report, indent=1, default=float))
+        return 0
+    print(format_report(report))
+    return 0
+
+
+def format_report(rep: dict[str, Any]) -> str:
+    lines = [
+        f"hazards: {rep['frames']} frames, {rep['truth_hazards']} true, "
+        f"{rep['reported_hazards']} reported, {rep['matched']} matched",
+        f"  recall {rep['recall']:.3f}  precision {rep['precision']:.3f}  "
+        f"severity accuracy {rep['severity_accuracy']:.3f}  "
+        f"false per frame {rep['false_per_frame']:.2f}  "
+        f"median frame {rep['median_total_ms']:.0f} ms",
+        f"  missed: {rep['missed_by_name']}",
+        f"  false: {rep['false_by_label']}",
+        "localization error (cm, median / p90, n) by method and distance:",
+    ]
+    bins = [f"{lo:g}-{hi:g} m" for lo, hi in DISTANCE_BINS_M] + ["all"]
+    lines.append(f"  {'method':22s}" + "".join(f"{b:>20s}" for b in bins))
+    for method, per in rep["localization"].items():
+        cells = []
+        for b in bins:
+            c = per.get(b)
+            cells.append(f"{c['median_cm']:6.1f}/{c['p90_cm']:5.1f} ({c['n']:3d})" if c else "-")
+        lines.append(f"  {method:22s}" + "".join(f"{c:>20s}" for c in cells))
+    return "\n".join(lines)

@@ -1,0 +1,173 @@
+"""The JSON output of ``fallguard detect`` (schema id ``fallguard.detections``).
+
+Documented field by field in ``docs/schema.md``; a JSON Schema (draft 2020-12) is in
+``docs/fallguard.detections.schema.json``. Units: metres, pixels, seconds, degrees;
+frames: ``position_camera`` in the REP-103 optical frame of the camera, ``position_world``
+in the z-up world frame (null when the pose is unknown). Non-finite numbers are null.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from fallguard.depth.types import FloorPlane
+from fallguard.errors import InputError
+from fallguard.hazards.types import Hazard, Severity
+
+SCHEMA_ID = "fallguard.detections"
+SCHEMA_VERSION = "1.0"
+
+
+def _num(v: Any, digits: int = 4) -> float | None:
+    if v is None:
+        return None
+    f = float(v)
+    return round(f, digits) if math.isfinite(f) else None
+
+
+def _vec(v: Any, digits: int = 4) -> list[float | None] | None:
+    if v is None:
+        return None
+    return [_num(x, digits) for x in v]
+
+
+def _jsonable(v: Any) -> Any:
+    """Plain JSON values of the ``extra`` dicts (numpy scalars and arrays, tuples)."""
+    if isinstance(v, dict):
+        return {str(k): _jsonable(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, np.ndarray):
+        return [_jsonable(x) for x in v.tolist()]
+    if isinstance(v, bool | np.bool_):
+        return bool(v)
+    if isinstance(v, int | np.integer):
+        return int(v)
+    if isinstance(v, float | np.floating):
+        return _num(v, 6)
+    if isinstance(v, Severity):
+        return v.value
+    return v if v is None or isinstance(v, str) else str(v)
+
+
+def hazard_to_json(h: Hazard) -> dict[str, Any]:
+    """One hazard (or ruled-out object) as a JSON object."""
+    return {
+        "id": int(h.id),
+        "label": h.label,
+        "category": h.category,
+        "severity": h.severity.value,
+        "reason": h.reason,
+        "sources": list(h.sources),
+        "score": _num(h.score),
+        "bbox": _vec(h.bbox_px, 1),
+        "position_camera": _vec(h.position_camera),
+        "position_world": _vec(h.position_world),
+        "height_above_floor_m": _num(h.height_above_floor_m),
+        "size_m": _vec(h.size_m),
+        "details": _jsonable(h.extra),
+    }
+
+
+def hazard_from_json(d: dict[str, Any]) -> Hazard:
+    """Inverse of :func:`hazard_to_json` (numbers as rounded there)."""
+
+    def tup(v: Any) -> tuple[float, ...] | None:
+        return None if v is None else tuple(float("nan") if x is None else float(x) for x in v)
+
+    try:
+        return Hazard(
+            id=int(d["id"]),
+            label=str(d["label"]),
+            category=str(d["category"]),
+            severity=Severity(d["severity"]),
+            reason=str(d["reason"]),
+            sources=tuple(d["sources"]),
+            score=float(d["score"]) if d["score"] is not None else float("nan"),
+            bbox_px=tup(d["bbox"]),  # type: ignore[arg-type]
+            position_camera=tup(d["position_camera"]),  # type: ignore[arg-type]
+            position_world=tup(d["position_world"]),  # type: ignore[arg-type]
+            height_above_floor_m=None
+            if d["height_above_floor_m"] is None
+            else float(d["height_above_floor_m"]),
+            size_m=tup(d["size_m"]),  # type: ignore[arg-type]
+            extra=dict(d.get("details") or {}),
+        )
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InputError("detections JSON", f"bad hazard entry ({exc!r})") from None
+
+
+def floor_to_json(floor: FloorPlane) -> dict[str, Any]:
+    return {
+        "found": bool(floor.found),
+        "normal_camera": _vec(floor.normal_camera, 6) if floor.found else None,
+        "offset_camera_m": _num(floor.offset_camera_m, 5) if floor.found else None,
+        "inlier_ratio": _num(floor.inlier_ratio),
+        "camera_height_m": _num(floor.camera_height_m),
+        "camera_pitch_deg": _num(floor.camera_pitch_deg, 3),
+        "reason": floor.reason,
+    }
+
+
+def floor_from_json(d: dict[str, Any]) -> FloorPlane:
+    if not d.get("found"):
+        return FloorPlane.none(str(d.get("reason", "")))
+    return FloorPlane(
+        True,
+        np.asarray(d["normal_camera"], dtype=np.float64),
+        float(d["offset_camera_m"]),
+        inlier_ratio=float(d.get("inlier_ratio") or 0.0),
+        camera_height_m=float(d.get("camera_height_m") or float("nan")),
+        camera_pitch_deg=float(d.get("camera_pitch_deg") or float("nan")),
+        reason=str(d.get("reason", "")),
+    )
+
+
+def detections_to_json(
+    frame_id: str,
+    timestamp_s: float,
+    floor: FloorPlane,
+    hazards: list[Hazard],
+    ruled_out: list[Hazard],
+    warnings: list[str],
+    timings_ms: dict[str, float] | None = None,
+    image_size_px: tuple[int, int] | None = None,
+) -> dict[str, Any]:
+    """The whole document of one frame."""
+    out: dict[str, Any] = {
+        "schema": SCHEMA_ID,
+        "version": SCHEMA_VERSION,
+        "frame_id": frame_id,
+        "timestamp_s": _num(timestamp_s, 6),
+        "image_size": None if image_size_px is None else [int(v) for v in image_size_px],
+        "floor": floor_to_json(floor),
+        "hazards": [hazard_to_json(h) for h in hazards],
+        "ruled_out": [hazard_to_json(h) for h in ruled_out],
+        "warnings": list(warnings),
+        "timings_ms": {k: _num(v, 2) for k, v in (timings_ms or {}).items()},
+    }
+    return out
+
+
+def parse_detections(doc: dict[str, Any]) -> dict[str, Any]:
+    """Check a document's schema id and version and parse its hazards.
+
+    Returns a dict with ``frame_id``, ``timestamp_s``, ``floor`` (FloorPlane),
+    ``hazards`` and ``ruled_out`` (lists of Hazard) and ``warnings``.
+    """
+    if not isinstance(doc, dict) or doc.get("schema") != SCHEMA_ID:
+        raise InputError("detections JSON", f"not a {SCHEMA_ID} document")
+    major = str(doc.get("version", "")).split(".")[0]
+    if major != SCHEMA_VERSION.split(".")[0]:
+        raise InputError("detections JSON", f"unsupported version {doc.get('version')!r}")
+    return {
+        "frame_id": doc.get("frame_id", ""),
+        "timestamp_s": float(doc.get("timestamp_s") or 0.0),
+        "floor": floor_from_json(doc["floor"]),
+        "hazards": [hazard_from_json(h) for h in doc.get("hazards", [])],
+        "ruled_out": [hazard_from_json(h) for h in doc.get("ruled_out", [])],
+        "warnings": list(doc.get("warnings", [])),
+    }

@@ -1,0 +1,370 @@
+"""The whole system on one RGB-D frame: both paths, fusion, rules.
+
+::
+
+    Frame ─┬─ depth path: floor + depth objects ── naming (ImageNet classifier) ─┐
+           └─ RGB path: detector boxes ── localization in depth / on the floor ───┴─
+           fusion ── rules (semantic map, heights, categories) ── DetectionResult
+
+``Pipeline`` loads the models once; ``Pipeline.process(frame)`` never raises on a bad
+frame: what cannot be done is skipped with a warning (depth of another size than the
+color, or all invalid: RGB path only, positions from the floor ray).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fallguard.depth.config import DepthConfig
+from fallguard.depth.naming import NamedDepthObject, NamingConfig, name_depth_objects
+from fallguard.depth.types import DepthObject, FloorPlane
+from fallguard.errors import InputError
+from fallguard.frame import Frame
+from fallguard.fusion.fuse import (
+    FusedObject,
+    FusionConfig,
+    dedupe_detections,
+    fuse,
+    match_depth_objects,
+)
+from fallguard.hazards.rules import RuleContext, RulesConfig, apply_rules, judge
+from fallguard.hazards.semantic_map import SemanticMap, load_map
+from fallguard.hazards.types import Hazard, Severity
+from fallguard.models.types import Detection2D
+from fallguard.rgb.localize import LocalizeConfig, localize_detections
+
+
+@dataclass
+class PipelineConfig:
+    """Everything the pipeline needs, with the defaults of the bundled models.
+
+    Attributes
+    ----------
+    detector : str
+        "nanodet" (bundled), "yolo-onnx" or "darknet".
+    detector_path : str or None
+        Model file (``.onnx``, or darknet ``.cfg``); None: the bundled NanoDet.
+    detector_score_threshold : float
+        Keep boxes at least this confident.
+    classifier : str
+        ImageNet classifier ("efficientnet-lite0" bundled); "none" disables naming.
+    classifier_path : str or None
+    classify_top_k : int
+        Labels kept per depth object.
+    max_classified_objects : int
+        At most this many depth objects are classified per frame (nearest first).
+    classify_matched_objects : bool
+        Also classify depth objects that a detector box already explains. Off by
+        default: the fusion keeps the detector's label for them unless the classifier is
+        very sure (see fallguard.fusion.fuse), and skipping them keeps the frame time.
+        Depth objects that the height or map rules rule out are never classified.
+    localization : LocalizeConfig
+    depth : DepthConfig
+    naming : NamingConfig
+        (``top_k`` and ``max_objects`` are taken from the two fields above.)
+    fusion : FusionConfig
+    rules_file : str or None
+        A rule file overriding ``fallguard/data/rules.toml``.
+    map_file : str or None
+        ROS map_server YAML of the home (world frame).
+    threads : int
+        CPU threads per model forward pass.
+    footprint_points : int
+        Points per depth object (subsampled) kept as its world footprint for the map rule.
+    """
+
+    detector: str = "nanodet"
+    detector_path: str | None = None
+    detector_score_threshold: float = 0.35
+    classifier: str = "efficientnet-lite0"
+    classifier_path: str | None = None
+    classify_top_k: int = 5
+    max_classified_objects: int = 5
+    classify_matched_objects: bool = False
+    localization: LocalizeConfig = field(default_factory=LocalizeConfig)
+    depth: DepthConfig = field(default_factory=DepthConfig)
+    naming: NamingConfig = field(default_factory=NamingConfig)
+    fusion: FusionConfig = field(default_factory=FusionConfig)
+    rules_file: str | None = None
+    map_file: str | None = None
+    threads: int = 2
+    footprint_points: int = 400
+
+    @classmethod
+    def from_file(cls, path: str | Path) -> PipelineConfig:
+        """A TOML file: top-level ``[pipeline]`` keys, and ``[localization]``, ``[depth]``,
+        ``[naming]`` and ``[fusion]`` tables; relative paths are relative to the file."""
+        path = Path(path)
+        try:
+            data = tomllib.loads(path.read_text())
+        except FileNotFoundError:
+            raise InputError(path, "pipeline config file not found") from None
+        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+            raise InputError(path, f"cannot read the pipeline config ({exc})") from None
+        return cls.from_dict(data, str(path), base_dir=path.parent)
+
+    @classmethod
+    def from_dict(
+        cls, data: dict[str, Any], source: str = "config", base_dir: Path | None = None
+    ) -> PipelineConfig:
+        tables = {"localization", "depth", "naming", "fusion"}
+        top = dict(data.get("pipeline", {}))
+        unknown_tables = sorted(set(data) - tables - {"pipeline"})
+        if unknown_tables:
+            raise InputError(source, f"unknown section(s) {', '.join(unknown_tables)}")
+        names = {f.name for f in dataclasses.fields(cls)} - tables
+        bad = sorted(set(top) - names)
+        if bad:
+            raise InputError(source, f"unknown [pipeline] key(s) {', '.join(bad)}")
+        for key in ("detector_path", "classifier_path", "rules_file", "map_file"):
+            if top.get(key) and base_dir is not None and not Path(top[key]).is_absolute():
+                top[key] = str(base_dir / top[key])
+        kw: dict[str, Any] = dict(top)
+        kw["localization"] = _sub(LocalizeConfig, data.get("localization", {}), source)
+        kw["depth"] = DepthConfig().with_overrides(**data.get("depth", {}))
+        kw["naming"] = _sub(NamingConfig, data.get("naming", {}), source)
+        kw["fusion"] = _sub(FusionConfig, data.get("fusion", {}), source)
+        try:
+            return cls(**kw)
+        except TypeError as exc:
+            raise InputError(source, str(exc)) from None
+
+
+def _sub(kind: type, values: dict[str, Any], source: str) -> Any:
+    known = {f.name for f in dataclasses.fields(kind)}
+    bad = sorted(set(values) - known)
+    if bad:
+        raise InputError(source, f"unknown {kind.__name__} key(s) {', '.join(bad)}")
+    return kind(**values)
+
+
+@dataclass
+class DetectionResult:
+    """What the pipeline found in one frame.
+
+    Attributes
+    ----------
+    frame_id : str
+    timestamp_s : float
+    hazards : list of Hazard
+        Kept objects (severity moderate or above), most severe first, then nearest.
+    ruled_out : list of Hazard
+        Objects judged not hazardous, each with its reason.
+    floor : FloorPlane
+    warnings : list of str
+        What could not be done (degraded input, rules not applied).
+    timings_ms : dict of str to float
+        Per stage and ``total``.
+    objects : list of FusedObject
+        The fused objects behind hazards and ruled_out (same ids), for drawing.
+    image_size_px : (width, height)
+    """
+
+    frame_id: str
+    timestamp_s: float
+    hazards: list[Hazard]
+    ruled_out: list[Hazard]
+    floor: FloorPlane
+    warnings: list[str]
+    timings_ms: dict[str, float]
+    objects: list[FusedObject] = field(default_factory=list)
+    image_size_px: tuple[int, int] | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        """The ``fallguard.detections`` document (see docs/schema.md)."""
+        from fallguard.output.schema import detections_to_json
+
+        return detections_to_json(
+            self.frame_id,
+            self.timestamp_s,
+            self.floor,
+            self.hazards,
+            self.ruled_out,
+            self.warnings,
+            self.timings_ms,
+            self.image_size_px,
+        )
+
+
+class Pipeline:
+    """Fall-hazard detection on RGB-D frames; models are loaded once here.
+
+    Raises
+    ------
+    InputError
+        At construction, for an unknown detector or classifier, a missing model, rule
+        or map file (one line).
+    """
+
+    def __init__(self, config: PipelineConfig | None = None) -> None:
+        from fallguard.models.detector import load_detector
+
+        self.config = cfg = config or PipelineConfig()
+        self.rules = RulesConfig.from_file(cfg.rules_file)
+        self.semantic_map: SemanticMap | None = load_map(cfg.map_file) if cfg.map_file else None
+        self.detector = load_detector(
+            cfg.detector,
+            cfg.detector_path,
+            score_threshold=cfg.detector_score_threshold,
+            intra_op_threads=cfg.threads,
+        )
+        self.classifier = None
+        if cfg.classifier != "none":
+            from fallguard.models.classifier import load_classifier
+
+            self.classifier = load_classifier(
+                cfg.classifier, cfg.classifier_path, intra_op_threads=cfg.threads
+            )
+        self.naming = dataclasses.replace(
+            cfg.naming, top_k=cfg.classify_top_k, max_objects=cfg.max_classified_objects
+        )
+
+    def process(self, frame: Frame) -> DetectionResult:
+        """Detect and judge the fall hazards of one frame (never raises on frame content)."""
+        cfg = self.config
+        timings: dict[str, float] = {}
+        warnings: list[str] = []
+        t_start = time.perf_counter()
+
+        depth = frame.depth_m
+        if depth is not None and depth.shape != frame.shape:
+            warnings.append(
+                f"depth is {depth.shape[1]}x{depth.shape[0]} but color is "
+                f"{frame.shape[1]}x{frame.shape[0]}: RGB path only"
+            )
+            depth = None
+        elif depth is not None and not np.isfinite(depth).any():
+            warnings.append("depth image has no valid pixel: RGB path only")
+            depth = None
+        elif depth is None:
+            warnings.append("no depth image: RGB path only")
+        depth_frame = frame if depth is not None else None
+
+        t = time.perf_counter()
+        floor: FloorPlane = FloorPlane.none("no depth")
+        objects: list[DepthObject] = []
+        if depth_frame is not None:
+            try:
+                from fallguard.depth.obstacles import detect_obstacles
+
+                floor, objects = detect_obstacles(depth_frame, cfg.depth)
+            except Exception as exc:  # a bad frame must not stop a robot node
+                warnings.append(f"depth path failed ({type(exc).__name__}: {exc}): RGB path only")
+                floor, objects = FloorPlane.none("depth path failed"), []
+            if not floor.found:
+                warnings.append(f"no floor plane: {floor.reason}")
+            if frame.T_world_camera is not None:
+                _store_world_footprints(objects, depth_frame, cfg.footprint_points)
+        timings["depth_path"] = _ms(t)
+
+        t = time.perf_counter()
+        try:
+            detections: list[Detection2D] = self.detector.detect(frame.color)
+        except Exception as exc:
+            warnings.append(f"detector failed ({type(exc).__name__}: {exc}): depth path only")
+            detections = []
+        timings["detector"] = _ms(t)
+
+        t = time.perf_counter()
+        localized = localize_detections(
+            detections, depth, frame.intrinsics, cfg.localization, floor, frame.T_world_camera
+        )
+        unplaced = [d for d in localized if d.position_camera_m is None]
+        if unplaced:
+            warnings.append(
+                f"{len(unplaced)} detection(s) without depth or floor plane have no 3D position"
+            )
+        timings["localization"] = _ms(t)
+
+        ctx = RuleContext(
+            semantic_map=self.semantic_map,
+            has_pose=frame.T_world_camera is not None,
+            has_floor=floor.found,
+            image_height_px=frame.shape[0],
+        )
+        t = time.perf_counter()
+        named = self._name_objects(frame.color, objects, localized, ctx, warnings)
+        timings["classification"] = _ms(t)
+
+        t = time.perf_counter()
+        fused = fuse(localized, named, cfg.fusion)
+        hazards, ruled_out, rule_warnings = apply_rules(fused, self.rules, ctx)
+        warnings.extend(rule_warnings)
+        timings["fusion_rules"] = _ms(t)
+        timings["total"] = _ms(t_start)
+        return DetectionResult(
+            frame_id=frame.frame_id,
+            timestamp_s=float(frame.timestamp_s),
+            hazards=hazards,
+            ruled_out=ruled_out,
+            floor=floor,
+            warnings=warnings,
+            timings_ms=timings,
+            objects=fused,
+            image_size_px=(frame.shape[1], frame.shape[0]),
+        )
+
+    def _name_objects(
+        self,
+        color: np.ndarray,
+        objects: list[DepthObject],
+        localized: list,
+        ctx: RuleContext,
+        warnings: list[str],
+    ) -> list[NamedDepthObject]:
+        """Classify the depth objects that need a name, in one batch (see the config)."""
+        cfg = self.config
+        named = [NamedDepthObject(obj=o) for o in objects]
+        if not named:
+            return named
+        rgb_kept, _ = dedupe_detections(localized, cfg.fusion.duplicate_iou)
+        matches = match_depth_objects(rgb_kept, named, cfg.fusion)
+        provisional = fuse([], named, cfg.fusion)  # each depth object on its own
+        to_name: list[int] = []
+        for i, (m, prov) in enumerate(zip(matches, provisional, strict=True)):
+            if m >= 0 and not cfg.classify_matched_objects:
+                named[i].note = "depth piece matched a detector box, not classified"
+                continue
+            sev, reason, rule = judge(prov, self.rules, ctx)
+            if sev is Severity.NONE and rule in ("height", "map"):
+                named[i].note = f"not classified: {reason}"
+                continue
+            to_name.append(i)
+        try:
+            result = name_depth_objects(
+                color, [objects[i] for i in to_name], self.classifier, self.naming
+            )
+        except Exception as exc:  # a classifier failure must not stop the frame
+            warnings.append(f"classifier failed ({type(exc).__name__}: {exc})")
+            result = name_depth_objects(color, [objects[i] for i in to_name], None, self.naming)
+        for i, n in zip(to_name, result, strict=True):
+            named[i] = n
+        return named
+
+
+def _store_world_footprints(objects: list[DepthObject], frame: Frame, n_points: int) -> None:
+    """World (x, y) of up to ``n_points`` mask points per object, in ``obj.extra``."""
+    from fallguard.geometry import backproject_pixels, transform_points
+
+    assert frame.depth_m is not None and frame.T_world_camera is not None
+    for obj in objects:
+        ys, xs = np.nonzero(obj.mask)
+        if ys.size == 0:
+            continue
+        step = max(1, ys.size // max(1, n_points))
+        ys, xs = ys[::step], xs[::step]
+        z = frame.depth_m[ys, xs]
+        ok = np.isfinite(z)
+        pts = backproject_pixels(xs[ok], ys[ok], z[ok], frame.intrinsics)
+        obj.extra["points_world_xy_m"] = transform_points(frame.T_world_camera, pts)[:, :2]
+
+
+def _ms(t0: float) -> float:
+    return (time.perf_counter() - t0) * 1000.0

@@ -1,0 +1,189 @@
+"""Parameters of the depth path, with defaults for a Kinect/Astra-class camera at 0.5-4 m.
+
+Every number of the depth path lives here, each with its unit and physical meaning.
+The same defaults serve table-top scenes (mOSD), floor scenes (pcl_floor) and the
+simulated home scenes. A TOML file can override any field::
+
+    [depth]
+    floor_margin_k_sigma = 3.0
+    min_object_height_m = 0.025
+
+Depth noise model
+-----------------
+Structured-light and stereo depth noise grows with the square of the distance
+(constant noise in disparity): ``sigma_z(z) = noise_sigma0_m + noise_sigma2_per_m * z**2``.
+The defaults follow published Kinect v1 measurements (about 1.5 mm at 1 m, 1.3 cm at 3 m,
+including the disparity quantization step). Every threshold that compares depths scales
+with this sigma, so the same parameters hold near and far.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, fields, replace
+from pathlib import Path
+from typing import Any
+
+from fallguard.errors import InputError
+
+
+@dataclass(frozen=True)
+class DepthConfig:
+    """Configuration of floor fitting and obstacle segmentation.
+
+    Noise model
+    ~~~~~~~~~~~
+    noise_sigma0_m, noise_sigma2_per_m : float
+        Depth noise ``sigma_z(z) = sigma0 + sigma2 * z**2`` (metres, z in metres).
+    min_depth_m, max_depth_m : float
+        Depth outside this range is treated as invalid (sensor working range).
+
+    Floor (support plane)
+    ~~~~~~~~~~~~~~~~~~~~~
+    ransac_sample_stride_px : int
+        RANSAC scores planes on every n-th pixel in both directions.
+    ransac_hypotheses : int
+        Plane hypotheses per frame, all scored in one batched operation.
+    ransac_seed : int
+        Seed of the hypothesis sampler (results are reproducible).
+    floor_inlier_k_sigma : float
+        A point is a plane inlier when its distance is below ``k * sigma_z(z)``
+        (plus ``floor_inlier_min_m``) while fitting.
+    floor_inlier_min_m : float
+        Added to the inlier threshold: the floor is not perfectly flat (tiles, carpet).
+    floor_refine_iterations : int
+        Least-squares refinements on the inliers after RANSAC.
+    floor_min_inlier_ratio : float
+        A plane with fewer inliers (over valid pixels) is not accepted as floor.
+    floor_min_area_m2 : float
+        Nor one covering less floor area than this (a box top is not a floor).
+    max_floor_tilt_deg : float
+        Without a pose: the floor normal must be within this angle of the camera's
+        up direction (-y in the optical frame); walls (90 deg) and ceilings are refused.
+    min_camera_height_m, max_camera_height_m : float
+        Without a pose: the plane's distance from the camera must be in this range.
+    pose_normal_tolerance_deg, pose_height_tolerance_m : float
+        With ``T_world_camera``: the floor normal must be within this angle of world up
+        and the camera height within this distance of the pose's height.
+
+    Floor removal
+    ~~~~~~~~~~~~~
+    floor_margin_k_sigma : float
+        Points below ``k * sigma_h`` above the plane are floor; ``sigma_h`` is the depth
+        noise at that distance seen along the floor normal.
+    floor_margin_min_m, floor_margin_max_m : float
+        Bounds of that margin: never below the floor's own roughness, never so high that
+        a 3 cm object disappears.
+    max_object_height_m : float
+        Points higher than this above the floor are not obstacles (table tops, shelves
+        seen from below are handled by the hazard stage; this only bounds the search).
+
+    Region growing
+    ~~~~~~~~~~~~~~
+    grid_stride_px : int
+        Segmentation runs on a grid downsampled by this factor (masks are upsampled).
+    smooth_window_px : int
+        Box window (on the grid) used to smooth inverse depth before curvature tests.
+    jump_k_sigma : float
+        Neighbours are disconnected when their depth differs by more than the step a
+        surface at ``max_incidence_deg`` would make, plus ``k * sigma_z``.
+    max_incidence_deg : float
+        Steepest surface (angle between ray and normal) still grown across.
+    crease_step_px : int
+        Half-length (grid pixels) of the stencil measuring the change of slope across a link.
+    concave_crease_deg : float
+        A link is cut where the surface bends concavely (a valley seen from the camera,
+        where two objects or an object and its support meet) by more than this angle.
+        Convex bends (the edges of one box) are kept: objects are grown across them.
+    crease_k_sigma : float
+        The bend must also exceed this many noise sigmas of the curvature measure.
+    min_object_points : int
+        Minimum object size in full-resolution pixels.
+    min_object_size_m : float
+        Minimum largest extent of an object.
+    min_object_height_m : float
+        Minimum height of an object's top above the floor (thinner things are floor
+        texture, reflections, or too thin for depth: a 2 cm book).
+    max_object_size_m : float
+        Maximum largest extent (bigger segments are furniture or walls).
+    """
+
+    noise_sigma0_m: float = 0.0008
+    noise_sigma2_per_m: float = 0.0014
+    min_depth_m: float = 0.3
+    max_depth_m: float = 5.0
+
+    ransac_sample_stride_px: int = 8
+    ransac_hypotheses: int = 256
+    ransac_seed: int = 0
+    floor_inlier_k_sigma: float = 3.0
+    floor_inlier_min_m: float = 0.004
+    floor_refine_iterations: int = 2
+    floor_min_inlier_ratio: float = 0.08
+    floor_min_area_m2: float = 0.1
+    max_floor_tilt_deg: float = 75.0
+    min_camera_height_m: float = 0.15
+    max_camera_height_m: float = 3.0
+    pose_normal_tolerance_deg: float = 15.0
+    pose_height_tolerance_m: float = 0.15
+
+    floor_margin_k_sigma: float = 3.0
+    floor_margin_min_m: float = 0.006
+    floor_margin_max_m: float = 0.02
+    max_object_height_m: float = 2.0
+
+    grid_stride_px: int = 2
+    smooth_window_px: int = 3
+    jump_k_sigma: float = 4.0
+    max_incidence_deg: float = 78.0
+    crease_step_px: int = 2
+    concave_crease_deg: float = 12.0
+    crease_k_sigma: float = 3.5
+    min_object_points: int = 150
+    min_object_size_m: float = 0.03
+    min_object_height_m: float = 0.025
+    max_object_size_m: float = 2.0
+
+    def sigma_z_m(self, z_m):
+        """Depth noise (metres) at depth ``z_m`` (scalar or array, metres)."""
+        return self.noise_sigma0_m + self.noise_sigma2_per_m * z_m * z_m
+
+    def with_overrides(self, **overrides: Any) -> DepthConfig:
+        """A copy with some fields changed; unknown names raise InputError."""
+        known = {f.name for f in fields(self)}
+        unknown = sorted(set(overrides) - known)
+        if unknown:
+            raise InputError("depth config", f"unknown parameter(s): {', '.join(unknown)}")
+        return replace(self, **overrides)
+
+    @classmethod
+    def from_toml(cls, path: str | Path, table: str = "depth") -> DepthConfig:
+        """Defaults overridden by the ``[depth]`` table (or the top level) of a TOML file."""
+        path = Path(path)
+        try:
+            data = tomllib.loads(path.read_text())
+        except FileNotFoundError:
+            raise InputError(path, "depth config file not found") from None
+        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+            raise InputError(path, f"cannot read depth config ({exc})") from None
+        values = data.get(table, data)
+        if not isinstance(values, dict):
+            raise InputError(path, f"[{table}] must be a table")
+        defaults = cls()
+        out: dict[str, Any] = {}
+        for f in fields(cls):
+            if f.name not in values:
+                continue
+            value = values[f.name]
+            expected = type(getattr(defaults, f.name))
+            if expected is float and isinstance(value, int) and not isinstance(value, bool):
+                value = float(value)
+            if not isinstance(value, expected) or isinstance(value, bool):
+                raise InputError(
+                    path, f"{f.name} must be {expected.__name__}, got {type(value).__name__}"
+                )
+            out[f.name] = value
+        unknown = sorted(k for k in values if k not in {f.name for f in fields(cls)})
+        if unknown:
+            raise InputError(path, f"unknown depth parameter(s): {', '.join(unknown)}")
+        return replace(defaults, **out)

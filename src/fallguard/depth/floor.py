@@ -1,0 +1,254 @@
+"""The floor (support plane): seeded, batched RANSAC on the organized cloud, then weighted
+least squares on the inliers.
+
+Planes are ``n . p + d = 0`` in the camera frame with the unit normal pointing towards
+the camera, so ``d`` (> 0) is the camera's height above the plane.
+
+Which plane is the floor:
+- with ``T_world_camera``: the plane whose normal is within ``pose_normal_tolerance_deg``
+  of world up and whose camera height matches the pose's height above z = 0;
+- without: the plane with most inliers among those seen from above (normal within
+  ``max_floor_tilt_deg`` of the camera's up direction -y), at a plausible camera height.
+Walls and ceilings fail those tests, so a frame of one wall gives "no floor".
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fallguard.depth.config import DepthConfig
+from fallguard.depth.types import FloorPlane
+from fallguard.frame import CameraIntrinsics, Frame
+from fallguard.geometry import backproject, camera_height_and_pitch
+
+# RANSAC hypotheses draw their second and third points within this many sample-grid
+# cells of the first: local triplets are far more often all-floor than global ones.
+_LOCAL_RADIUS_CELLS = 10
+# Smallest triangle (m^2) still used as a hypothesis: collinear triplets give no plane.
+_MIN_TRIANGLE_AREA_M2 = 1e-5
+_MIN_SAMPLE_POINTS = 30
+
+
+def valid_depth(depth_m: np.ndarray, config: DepthConfig) -> np.ndarray:
+    """Pixels with a finite depth inside the sensor range; shape (H, W), bool."""
+    with np.errstate(invalid="ignore"):
+        return (depth_m >= config.min_depth_m) & (depth_m <= config.max_depth_m)
+
+
+def ray_dot_normal(intrinsics: CameraIntrinsics, normal: np.ndarray, stride_px: int = 1):
+    """``n . (x/z, y/z, 1)`` per pixel of a (strided) grid, shape (H/s, W/s), float32.
+
+    Height above the plane of a pixel at depth z is ``z * ray_dot_normal + d``.
+    """
+    h, w = intrinsics.height_px, intrinsics.width_px
+    u = np.arange(0, w, stride_px, dtype=np.float32)
+    v = np.arange(0, h, stride_px, dtype=np.float32)
+    a = (u - np.float32(intrinsics.cx_px)) * np.float32(normal[0] / intrinsics.fx_px)
+    b = (v - np.float32(intrinsics.cy_px)) * np.float32(normal[1] / intrinsics.fy_px)
+    return b[:, None] + (a[None, :] + np.float32(normal[2]))
+
+
+def floor_margin_m(depth_m: np.ndarray, ray_dot_n: np.ndarray, config: DepthConfig) -> np.ndarray:
+    """Height (m) below which a point is floor: ``k * sigma_h(z)``, clipped.
+
+    Depth noise acts along the ray; seen along the floor normal it shrinks by the cosine
+    of the incidence angle (``|n . ray| / ray_z``, with ray = (x/z, y/z, 1)).
+    """
+    sigma_h = config.sigma_z_m(depth_m) * np.abs(ray_dot_n)
+    return np.clip(
+        config.floor_margin_k_sigma * sigma_h, config.floor_margin_min_m, config.floor_margin_max_m
+    )
+
+
+def _hypotheses(
+    pts: np.ndarray, rows: np.ndarray, cols: np.ndarray, index: np.ndarray, config: DepthConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """Seeded plane hypotheses from local triplets: normals (K, 3) and offsets (K,)."""
+    rng = np.random.default_rng(config.ransac_seed)
+    n_hyp = config.ransac_hypotheses
+    gh, gw = index.shape
+    first = rng.integers(0, len(pts), size=n_hyp)
+    idx = [first]
+    for _ in range(2):
+        dr = rng.integers(-_LOCAL_RADIUS_CELLS, _LOCAL_RADIUS_CELLS + 1, size=n_hyp)
+        dc = rng.integers(-_LOCAL_RADIUS_CELLS, _LOCAL_RADIUS_CELLS + 1, size=n_hyp)
+        r = np.clip(rows[first] + dr, 0, gh - 1)
+        c = np.clip(cols[first] + dc, 0, gw - 1)
+        other = index[r, c]
+        # Cells without a valid point fall back to a random point of the whole frame.
+        fallback = rng.integers(0, len(pts), size=n_hyp)
+        idx.append(np.where(other >= 0, other, fallback))
+    p1, p2, p3 = (pts[i].astype(np.float64) for i in idx)
+    normals = np.cross(p2 - p1, p3 - p1)
+    norm = np.linalg.norm(normals, axis=1)
+    good = norm > 2.0 * _MIN_TRIANGLE_AREA_M2
+    normals = normals[good] / norm[good, None]
+    offsets = -np.einsum("ij,ij->i", normals, p1[good])
+    flip = offsets < 0  # orient towards the camera: the origin on the positive side
+    normals[flip] *= -1.0
+    offsets[flip] *= -1.0
+    return normals, offsets
+
+
+def _plausible(
+    normals: np.ndarray, offsets: np.ndarray, T_world_camera: np.ndarray | None, config: DepthConfig
+) -> np.ndarray:
+    """Which planes may be the floor (see the module docstring); shape (K,), bool."""
+    if T_world_camera is not None:
+        up_camera = T_world_camera[:3, :3].T @ np.array([0.0, 0.0, 1.0])
+        cos_tol = np.cos(np.radians(config.pose_normal_tolerance_deg))
+        height = T_world_camera[2, 3]
+        return (normals @ up_camera >= cos_tol) & (
+            np.abs(offsets - height) <= config.pose_height_tolerance_m
+        )
+    cos_tilt = np.cos(np.radians(config.max_floor_tilt_deg))
+    return (
+        (-normals[:, 1] >= cos_tilt)
+        & (offsets >= config.min_camera_height_m)
+        & (offsets <= config.max_camera_height_m)
+    )
+
+
+def _refine(
+    pts: np.ndarray,
+    weights: np.ndarray,
+    normal: np.ndarray,
+    offset: float,
+    thr: np.ndarray,
+    iterations: int,
+) -> tuple[np.ndarray, float]:
+    """Weighted least-squares plane on the inliers of ``(normal, offset)``, iterated."""
+    for _ in range(iterations):
+        inl = np.abs(pts @ normal.astype(np.float32) + np.float32(offset)) <= thr
+        if inl.sum() < 3:
+            break
+        p = pts[inl].astype(np.float64)
+        wgt = weights[inl].astype(np.float64)
+        c = (p * wgt[:, None]).sum(0) / wgt.sum()
+        q = (p - c) * np.sqrt(wgt)[:, None]
+        _, _, vt = np.linalg.svd(q.T @ q)
+        n = vt[-1]
+        if n @ normal < 0:
+            n = -n
+        normal, offset = n, float(-n @ c)
+    return normal, offset
+
+
+def fit_floor_organized(
+    points_camera_m: np.ndarray,
+    valid: np.ndarray,
+    intrinsics_grid: CameraIntrinsics,
+    config: DepthConfig,
+    T_world_camera: np.ndarray | None = None,
+    full_width_px: int | None = None,
+) -> tuple[FloorPlane, np.ndarray | None]:
+    """Fit the floor to an organized cloud (any resolution).
+
+    Parameters
+    ----------
+    points_camera_m : ndarray, shape (h, w, 3), float32
+    valid : ndarray, shape (h, w), bool
+    intrinsics_grid : CameraIntrinsics of that grid (used for the floor area)
+    config : DepthConfig
+    T_world_camera : ndarray (4, 4) or None
+    full_width_px : int or None
+        Width of the full-resolution image (RANSAC's sample stride is in its pixels);
+        None when the grid is full resolution.
+
+    Returns
+    -------
+    floor : FloorPlane (``inlier_mask`` at the grid's resolution, or None when not found)
+    heights_m : ndarray, shape (h, w), float32, height above the plane (NaN invalid), or None
+    """
+    full_width_px = full_width_px or points_camera_m.shape[1]
+    n_valid = int(valid.sum())
+    if n_valid == 0:
+        return FloorPlane.none("no valid depth in the frame"), None
+    # The sample stride is given in full-resolution pixels; this grid may be reduced.
+    grid_stride = max(1, round(full_width_px / points_camera_m.shape[1]))
+    step = max(1, config.ransac_sample_stride_px // grid_stride)
+    sub_valid = valid[::step, ::step]
+    index = np.full(sub_valid.shape, -1, dtype=np.int64)
+    rows, cols = np.nonzero(sub_valid)
+    if len(rows) < _MIN_SAMPLE_POINTS:
+        return FloorPlane.none(f"only {len(rows)} valid depth samples"), None
+    index[rows, cols] = np.arange(len(rows))
+    pts = points_camera_m[::step, ::step][rows, cols]  # (N, 3) float32
+    normals, offsets = _hypotheses(pts, rows, cols, index, config)
+    ok = _plausible(normals, offsets, T_world_camera, config)
+    if not ok.any():
+        what = "matching the pose" if T_world_camera is not None else "seen from above"
+        return FloorPlane.none(f"no plane {what} (walls and ceilings are not floor)"), None
+    normals, offsets = normals[ok], offsets[ok]
+    z = pts[:, 2]
+    thr = (config.floor_inlier_k_sigma * config.sigma_z_m(z) + config.floor_inlier_min_m).astype(
+        np.float32
+    )
+    resid = np.abs(normals.astype(np.float32) @ pts.T + offsets.astype(np.float32)[:, None])
+    scores = (resid <= thr).sum(axis=1)
+    best = int(np.argmax(scores))
+    normal, offset = normals[best], float(offsets[best])
+
+    # Refine on the dense grid, weighting each point by its inverse noise variance.
+    dense = points_camera_m[valid]
+    zd = dense[:, 2]
+    sig = config.sigma_z_m(zd)
+    thr_d = (config.floor_inlier_k_sigma * sig + config.floor_inlier_min_m).astype(np.float32)
+    normal, offset = _refine(
+        dense,
+        (1.0 / (sig * sig)).astype(np.float32),
+        normal,
+        offset,
+        thr_d,
+        config.floor_refine_iterations,
+    )
+    if not _plausible(normal[None], np.array([offset]), T_world_camera, config)[0]:
+        return FloorPlane.none("the best plane left the plausible floor range when refined"), None
+
+    heights = np.full(valid.shape, np.nan, dtype=np.float32)
+    heights[valid] = dense @ normal.astype(np.float32) + np.float32(offset)
+    ray_n = ray_dot_normal(intrinsics_grid, normal)[valid]
+    margin = floor_margin_m(zd, ray_n, config)
+    inl_dense = np.abs(heights[valid]) <= margin
+    inlier_mask = np.zeros(valid.shape, dtype=bool)
+    inlier_mask[valid] = inl_dense
+    ratio = float(inl_dense.sum()) / n_valid
+    # Floor area: each pixel covers (z/fx)(z/fy) m^2 facing the camera, 1/cos more on the floor.
+    cos_inc = np.maximum(np.abs(ray_n[inl_dense]), 0.05)
+    area = float(
+        np.sum(zd[inl_dense] ** 2 / cos_inc) / (intrinsics_grid.fx_px * intrinsics_grid.fy_px)
+    )
+    if ratio < config.floor_min_inlier_ratio or area < config.floor_min_area_m2:
+        return (
+            FloorPlane.none(
+                f"largest floor-like plane too small ({ratio:.0%} of valid pixels, {area:.2f} m^2)"
+            ),
+            None,
+        )
+    height_m, pitch_deg = camera_height_and_pitch(normal, offset)
+    how = "closest to the pose's floor" if T_world_camera is not None else "largest seen from above"
+    floor = FloorPlane(
+        found=True,
+        normal_camera=normal,
+        offset_camera_m=offset,
+        inlier_ratio=ratio,
+        camera_height_m=height_m,
+        camera_pitch_deg=pitch_deg,
+        inlier_mask=inlier_mask,
+        reason=f"RANSAC plane {how}: {ratio:.0%} inliers, {area:.1f} m^2",
+    )
+    return floor, heights
+
+
+def fit_floor(frame: Frame, config: DepthConfig | None = None) -> FloorPlane:
+    """The floor plane of a frame (``found=False`` with a reason when there is none).
+
+    ``inlier_mask`` is full resolution: the pixels within the noise margin of the plane.
+    """
+    config = config or DepthConfig()
+    if frame.depth_m is None:
+        return FloorPlane.none("the frame has no depth image")
+    valid = valid_depth(frame.depth_m, config)
+    points = backproject(frame.depth_m, frame.intrinsics)
+    floor, _ = fit_floor_organized(points, valid, frame.intrinsics, config, frame.T_world_camera)
+    return floor

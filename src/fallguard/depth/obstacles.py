@@ -1,0 +1,180 @@
+"""The depth path in one call: floor plane, floor removal, region growing, 3D objects.
+
+``detect_obstacles(frame, config) -> (floor, objects)``. The floor is fitted and the
+regions grown on a grid reduced by ``grid_stride_px`` (noise is averaged, the
+segmentation is 4x cheaper); object masks and all object measurements are taken at full
+resolution.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from scipy import ndimage
+
+from fallguard.depth.config import DepthConfig
+from fallguard.depth.floor import fit_floor_organized, floor_margin_m, ray_dot_normal, valid_depth
+from fallguard.depth.segment import block_mean_depth, grow_regions
+from fallguard.depth.types import DepthObject, FloorPlane
+from fallguard.frame import Frame
+from fallguard.geometry import backproject, transform_points
+
+# Top and bottom heights are robust percentiles: a few flying pixels at object borders
+# must not set them.
+_TOP_PERCENTILE = 98.0
+_BOTTOM_PERCENTILE = 2.0
+
+
+def floor_basis(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit vectors spanning the plane with normal ``normal`` (camera frame)."""
+    n = np.asarray(normal, dtype=np.float64)
+    # Camera x projected on the floor is a stable first axis for a camera looking ahead.
+    ref = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 0.0, 1.0])
+    e1 = ref - (ref @ n) * n
+    e1 /= np.linalg.norm(e1)
+    return e1, np.cross(n, e1)
+
+
+def _measure(
+    frame: Frame,
+    floor: FloorPlane,
+    mask: np.ndarray,
+    ys: slice,
+    xs: slice,
+    obj_id: int,
+    e1: np.ndarray,
+    e2: np.ndarray,
+) -> DepthObject:
+    crop = mask[ys, xs]
+    depth = frame.depth_m[ys, xs]
+    intr = frame.intrinsics
+    vv, uu = np.nonzero(crop)
+    z = depth[vv, uu].astype(np.float64)
+    u = uu + xs.start
+    v = vv + ys.start
+    pts = np.stack(
+        [(u - intr.cx_px) * z / intr.fx_px, (v - intr.cy_px) * z / intr.fy_px, z], axis=1
+    )
+    n = floor.normal_camera
+    h = pts @ n + floor.offset_camera_m
+    top = float(np.percentile(h, _TOP_PERCENTILE))
+    bottom = float(np.percentile(h, _BOTTOM_PERCENTILE))
+    a, b = pts @ e1, pts @ e2
+    xy = np.stack([a, b], axis=1).astype(np.float32)
+    (_, _), (len1, len2), _ = cv2.minAreaRect(xy)
+    length, width = max(len1, len2), min(len1, len2)
+    hull = cv2.convexHull(xy)
+    area = float(cv2.contourArea(hull))
+    centroid = pts.mean(axis=0)
+    colors = frame.color[ys, xs][vv, uu]
+    world = (
+        transform_points(frame.T_world_camera, centroid)
+        if frame.T_world_camera is not None
+        else None
+    )
+    return DepthObject(
+        mask=mask,
+        bbox_px=(int(u.min()), int(v.min()), int(u.max()) + 1, int(v.max()) + 1),
+        centroid_camera_m=centroid,
+        centroid_world_m=world,
+        extent_m=np.array([length, width, top - bottom]),
+        top_height_m=top,
+        bottom_height_m=bottom,
+        footprint_area_m2=area,
+        n_points=len(z),
+        mean_color=np.round(colors.mean(axis=0)).astype(np.uint8),
+        id=obj_id,
+    )
+
+
+def detect_obstacles(
+    frame: Frame, config: DepthConfig | None = None
+) -> tuple[FloorPlane, list[DepthObject]]:
+    """Fit the floor, remove it with a noise-aware margin, and segment what stands on it.
+
+    Parameters
+    ----------
+    frame : Frame
+        ``depth_m`` (H, W) float32 metres, NaN invalid; ``T_world_camera`` optional.
+    config : DepthConfig, optional
+
+    Returns
+    -------
+    floor : FloorPlane
+        ``found=False`` with a reason when no floor is in view; then no objects.
+    objects : list of DepthObject
+        Sorted by distance from the camera, nearest first; ``id`` counts from 1.
+    """
+    config = config or DepthConfig()
+    if frame.depth_m is None:
+        return FloorPlane.none("the frame has no depth image"), []
+    depth = frame.depth_m
+    valid = valid_depth(depth, config)
+    s = config.grid_stride_px
+    intr_g = frame.intrinsics.scaled(1.0 / s) if s > 1 else frame.intrinsics
+    zg, straddle_g = block_mean_depth(depth, valid, s, frame.intrinsics.fx_px, config)
+    valid_g = np.isfinite(zg)
+    pts_g = backproject(zg, intr_g)
+    floor, heights_g = fit_floor_organized(
+        pts_g, valid_g, intr_g, config, frame.T_world_camera, frame.intrinsics.width_px
+    )
+    if not floor.found:
+        return floor, []
+
+    n = floor.normal_camera
+    # Full-resolution heights and margins: the reported inlier mask and the object masks.
+    rdn = ray_dot_normal(frame.intrinsics, n)
+    with np.errstate(invalid="ignore"):
+        h_full = depth * rdn + np.float32(floor.offset_camera_m)
+        margin_full = floor_margin_m(depth, rdn, config)
+        floor.inlier_mask = valid & (np.abs(h_full) <= margin_full)
+        above_full = valid & (h_full > margin_full) & (h_full < config.max_object_height_m)
+    floor.inlier_ratio = float(floor.inlier_mask.sum()) / max(1, int(valid.sum()))
+
+    rdn_g = ray_dot_normal(intr_g, n)
+    with np.errstate(invalid="ignore"):
+        margin_g = floor_margin_m(zg, rdn_g, config)
+        cand = valid_g & (heights_g > margin_g) & (heights_g < config.max_object_height_m)
+    min_grid_points = max(1, config.min_object_points // (s * s))
+    labels_g, n_labels = grow_regions(
+        zg, cand, intr_g.fx_px, config, straddle_g, min_seed_px=min_grid_points
+    )
+    if n_labels == 0:
+        return floor, []
+    counts = np.bincount(labels_g.ravel(), minlength=n_labels + 1)
+    keep = counts >= min_grid_points
+    keep[0] = False
+    remap = np.zeros(n_labels + 1, dtype=np.int32)
+    remap[keep] = np.arange(1, int(keep.sum()) + 1)
+    labels_g = remap[labels_g]
+    if s > 1:
+        full = np.zeros(depth.shape, dtype=np.int32)
+        hh, ww = labels_g.shape
+        full[: hh * s, : ww * s] = np.repeat(np.repeat(labels_g, s, axis=0), s, axis=1)
+    else:
+        full = labels_g
+    full[~above_full] = 0
+
+    e1, e2 = floor_basis(n)
+    objects: list[DepthObject] = []
+    for k, sl in enumerate(ndimage.find_objects(full), start=1):
+        if sl is None:
+            continue
+        ys, xs = sl
+        mask = np.zeros(depth.shape, dtype=bool)
+        mask[ys, xs] = full[ys, xs] == k
+        if int(mask[ys, xs].sum()) < config.min_object_points:
+            continue
+        obj = _measure(frame, floor, mask, ys, xs, k, e1, e2)
+        size = max(float(obj.extent_m.max()), 0.0)
+        if (
+            obj.top_height_m < config.min_object_height_m
+            or size < config.min_object_size_m
+            or size > config.max_object_size_m
+        ):
+            continue
+        objects.append(obj)
+    objects.sort(key=lambda o: float(np.linalg.norm(o.centroid_camera_m)))
+    for i, obj in enumerate(objects, start=1):
+        obj.id = i
+    return floor, objects

@@ -1,0 +1,281 @@
+"""Region growing on the organized cloud, as connected components of a cut neighbour graph.
+
+Each pixel of the (downsampled) grid is linked to its 4 neighbours; a link survives when
+1. the depths are continuous: the step is no larger than a surface at
+   ``max_incidence_deg`` makes between neighbouring rays, plus ``jump_k_sigma`` sigmas;
+2. the surface does not bend concavely across it by more than ``concave_crease_deg``
+   (and more than ``crease_k_sigma`` noise sigmas).
+Region growing over the surviving links is exactly the connected components of the
+graph, which OpenCV labels in one pass on an image that interleaves nodes and links.
+
+Why the concavity test works on inverse depth: with ``w = 1/z`` every 3D plane is linear
+in pixel coordinates, and the camera-facing surface of a convex object is a concave
+function ``w(u, v)`` (the map (x, y, z) -> (u, v, 1/z) is projective and keeps convexity
+in front of the camera). Where two objects, or an object and its support, meet, the
+surface forms a valley: ``w`` has a positive change of slope. The edges of one box or the
+side of a cylinder bend the other way and are grown across, so a box with three visible
+faces stays one object while two stacked boxes are cut at their contact.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from scipy import ndimage
+
+from fallguard.depth.config import DepthConfig
+
+
+def block_mean_depth(
+    depth_m: np.ndarray, valid: np.ndarray, stride_px: int, fx_px: float, config: DepthConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """Depth of ``stride x stride`` blocks: the mean of their valid pixels; NaN where
+    fewer than half the pixels are valid. Shape (H // s, W // s), float32.
+
+    Also returns the blocks that straddle a depth jump (range above ``jump_k_sigma``
+    sigmas plus the step of a surface at ``max_incidence_deg``), shape (H // s, W // s),
+    bool: their mean is a point between two surfaces, so they are edges.
+    """
+    s = stride_px
+    if s == 1:
+        return np.where(valid, depth_m, np.nan).astype(np.float32), np.zeros(valid.shape, bool)
+    h, w = depth_m.shape
+    hh, ww = h // s, w // s
+    v = valid[: hh * s, : ww * s]
+    d = depth_m[: hh * s, : ww * s]
+    z = np.where(v, d, 0.0).astype(np.float32).reshape(hh, s, ww, s)
+    zs = z.sum(axis=(1, 3))
+    cnt = v.reshape(hh, s, ww, s).sum(axis=(1, 3))
+    big = np.float32(1e9)
+    zmin = np.where(v, d, big).astype(np.float32).reshape(hh, s, ww, s).min(axis=(1, 3))
+    zmax = z.max(axis=(1, 3))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = zs / cnt
+    step = zmin * np.float32(s * np.tan(np.radians(config.max_incidence_deg)) / fx_px)
+    straddle = (zmax - zmin) > step + np.float32(config.jump_k_sigma) * config.sigma_z_m(zmin)
+    out[cnt < 0.5 * s * s] = np.nan
+    return out, straddle & (cnt >= 0.5 * s * s)
+
+
+def _box(img: np.ndarray, k: int) -> np.ndarray:
+    return cv2.boxFilter(img, -1, (k, k), normalize=False, borderType=cv2.BORDER_CONSTANT)
+
+
+def _shift_pairs(axis: int):
+    """Index pairs (i, i + 1) along an axis of a 2-D array."""
+    if axis == 1:
+        return (slice(None), slice(0, -1)), (slice(None), slice(1, None))
+    return (slice(0, -1), slice(None)), (slice(1, None), slice(None))
+
+
+def continuity_links(
+    depth_m: np.ndarray, candidate: np.ndarray, fx_px: float, config: DepthConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """4-neighbour links between candidates whose depths are continuous.
+
+    A link (i, i + 1) is cut when the depth step is larger than a surface at
+    ``max_incidence_deg`` makes, or when the inverse-depth step lies outside the range of
+    the two sides' own slopes (``w[i] - w[i-1]`` and ``w[i+2] - w[i+1]``) by more than
+    ``jump_k_sigma`` noise sigmas: an occluding edge, even a small one in front of a
+    steep surface (a crease, convex or concave, steps between the two slopes).
+
+    Returns ``right`` (h, w - 1), link (r, c)-(r, c + 1), and ``down`` (h - 1, w).
+    """
+    z = np.where(candidate, depth_m, 1.0).astype(np.float32)
+    inv = np.where(candidate, 1.0 / z, np.nan).astype(np.float32)
+    sigma = config.sigma_z_m(z)
+    step = np.float32(np.tan(np.radians(config.max_incidence_deg)) / fx_px)
+    thr = z * step + np.float32(config.jump_k_sigma * np.sqrt(2.0)) * sigma
+    # Noise of a second difference of inverse depth (sigma_z / z^2, three samples).
+    thr_w = np.float32(config.jump_k_sigma * np.sqrt(6.0)) * sigma / (z * z)
+    out = []
+    for axis in (1, 0):
+        a, b = _shift_pairs(axis)
+        dz = np.abs(z[a] - z[b])
+        ok = candidate[a] & candidate[b] & (dz <= np.maximum(thr[a], thr[b]))
+        pad = [(0, 0), (0, 0)]
+        pad[axis] = (1, 1)
+        wp = np.pad(inv, pad, constant_values=np.nan)
+        n = inv.shape[axis]
+
+        def sl(lo: int, _axis: int = axis, _n: int = n) -> tuple[slice, slice]:
+            idx = [slice(None), slice(None)]
+            idx[_axis] = slice(lo, lo + _n - 1)
+            return tuple(idx)
+
+        w_prev, w_a, w_b, w_next = wp[sl(0)], wp[sl(1)], wp[sl(2)], wp[sl(3)]
+        dw = w_b - w_a
+        s_l = w_a - w_prev  # NaN where the side has no sample
+        s_r = w_next - w_b
+        lo = np.fmin(s_l, s_r)
+        hi = np.fmax(s_l, s_r)
+        tw = np.maximum(thr_w[a], thr_w[b])
+        # A crease (convex or concave) steps between the two slopes; a jump outside both.
+        with np.errstate(invalid="ignore"):
+            jump = (dw > hi + tw) | (dw < lo - tw)  # no slope on either side -> no cut
+        out.append(ok & ~jump)
+    return out[0], out[1]
+
+
+def concave_creases(
+    depth_m: np.ndarray,
+    candidate: np.ndarray,
+    smooth_mask: np.ndarray,
+    fx_px: float,
+    config: DepthConfig,
+    window_fill: float = 1.0,
+) -> np.ndarray:
+    """Pixels where the surface bends concavely (a valley seen from the camera).
+
+    The inverse depth is box-smoothed over ``smooth_mask`` (candidates away from depth
+    jumps, so that no surface is smoothed into another); the largest eigenvalue of its
+    Hessian (step ``crease_step_px``) times ``fx * z * step`` is the change of the
+    surface's normalized slope across the pixel, about the sine of the bend angle.
+    A pixel is a crease when that exceeds both ``sin(concave_crease_deg)`` and
+    ``crease_k_sigma`` times its noise (from the depth noise model).
+    Returns (h, w) bool.
+    """
+    k = config.smooth_window_px
+    s = config.crease_step_px
+    z = np.where(candidate, depth_m, 1.0).astype(np.float32)
+    m32 = smooth_mask.astype(np.float32)
+    inv = np.where(smooth_mask, 1.0 / z, 0.0).astype(np.float32)
+    cnt = _box(m32, k)
+    full_window = np.float32(k * k * window_fill)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        wb = _box(inv, k) / cnt
+    # Windows cut by the outline are biased (their mean sits off-centre): no crease there.
+    wb[~smooth_mask | (cnt < full_window)] = np.nan
+    wp = np.pad(wb, s, constant_values=np.nan)
+    h, w = wb.shape
+
+    def at(dr: int, dc: int) -> np.ndarray:
+        return wp[s + dr : s + dr + h, s + dc : s + dc + w]
+
+    # sigma_z / z^2 is the noise of inverse depth; kappa scales it by fx * z.
+    noise = np.float32(fx_px) * config.sigma_z_m(z) / z
+    sin_min = np.float32(np.sin(np.radians(config.concave_crease_deg)))
+    ratio = np.zeros(wb.shape, dtype=np.float32)
+    # Directional second differences along rows, columns and both diagonals; where the
+    # long stencil leaves the surface (near its outline), the one-pixel stencil decides.
+    steps = (s, 1) if s > 1 else (1,)
+    for dr, dc in ((0, 1), (1, 0), (1, 1), (1, -1)):
+        best = None
+        for step in steps:
+            d2 = at(dr * step, dc * step) + at(-dr * step, -dc * step) - 2.0 * wb
+            dist = step * float(np.hypot(dr, dc))
+            kappa = d2 * np.float32(1.0 / dist) * np.float32(fx_px) * z
+            thr = np.maximum(
+                sin_min, np.float32(config.crease_k_sigma * _noise_gain(k, step)) * noise
+            )
+            r = kappa / thr
+            best = r if best is None else np.where(np.isfinite(best), best, r)
+        np.fmax(ratio, best, out=ratio)
+    return candidate & (ratio > 1.0)
+
+
+def _noise_gain(window_px: int, step_px: int) -> float:
+    """Noise of ``d2 / step`` of a ``window x window`` box mean, per unit white noise."""
+    box = np.ones(window_px) / window_px
+    stencil = np.zeros(2 * step_px + 1)
+    stencil[[0, -1]] = 1.0
+    stencil[step_px] = -2.0
+    kern = np.convolve(box, stencil) / step_px
+    return float(np.sqrt(np.sum(kern**2) / window_px))
+
+
+def link_masks(
+    depth_m: np.ndarray, candidate: np.ndarray, fx_px: float, config: DepthConfig
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Continuity links and concave-crease pixels of a grid.
+
+    Returns ``right`` (h, w - 1), ``down`` (h - 1, w) continuity links and the crease
+    mask (h, w).
+    """
+    right, down = continuity_links(depth_m, candidate, fx_px, config)
+    # Pixels at a depth jump, and the half window next to them, are not smoothed over.
+    jump_r = candidate[:, :-1] & candidate[:, 1:] & ~right
+    jump_d = candidate[:-1, :] & candidate[1:, :] & ~down
+    jump = np.zeros(candidate.shape, dtype=bool)
+    jump[:, :-1] |= jump_r
+    jump[:, 1:] |= jump_r
+    jump[:-1, :] |= jump_d
+    jump[1:, :] |= jump_d
+    r = config.smooth_window_px // 2
+    if r > 0:
+        jump = cv2.dilate(jump.view(np.uint8), np.ones((2 * r + 1, 2 * r + 1), np.uint8)) > 0
+    crease = concave_creases(depth_m, candidate, candidate & ~jump, fx_px, config)
+    return right, down, crease
+
+
+def label_links(candidate: np.ndarray, right: np.ndarray, down: np.ndarray) -> np.ndarray:
+    """Connected components of the grid graph; shape (h, w), int32, 0 = not a candidate."""
+    h, w = candidate.shape
+    img = np.zeros((2 * h - 1, 2 * w - 1), dtype=np.uint8)
+    img[::2, ::2] = candidate
+    img[::2, 1::2] = right
+    img[1::2, ::2] = down
+    _, lab = cv2.connectedComponents(img, connectivity=4, ltype=cv2.CV_32S)
+    return lab[::2, ::2]
+
+
+def grow_regions(
+    depth_m: np.ndarray,
+    candidate: np.ndarray,
+    fx_px: float,
+    config: DepthConfig,
+    edges: np.ndarray | None = None,
+    min_seed_px: int = 1,
+) -> tuple[np.ndarray, int]:
+    """Region growing on a depth grid.
+
+    Edge pixels are the ends of cut links (depth jumps), concave creases and the given
+    ``edges`` (e.g. blocks straddling a jump), dilated by one pixel so that a single
+    missed link cannot join two regions. Regions are the 4-connected components of the
+    remaining candidates; edge pixels then join the nearest region within
+    ``smooth_window_px + crease_step_px`` pixels whose depth continues theirs.
+
+    Returns
+    -------
+    labels : ndarray, shape (h, w), int32
+        0 for non-candidates, 1..n for regions (in no particular order).
+    n : int
+        Number of regions.
+    """
+    right, down, crease = link_masks(depth_m, candidate, fx_px, config)
+    edge = crease.copy()
+    cut_r = candidate[:, :-1] & candidate[:, 1:] & ~right
+    cut_d = candidate[:-1, :] & candidate[1:, :] & ~down
+    edge[:, :-1] |= cut_r
+    edge[:, 1:] |= cut_r
+    edge[:-1, :] |= cut_d
+    edge[1:, :] |= cut_d
+    if edges is not None:
+        edge |= edges
+    edge = cv2.dilate(edge.view(np.uint8), np.ones((3, 3), np.uint8)).view(bool)
+    nodes = (candidate & ~edge).view(np.uint8)
+    n, labels = cv2.connectedComponents(nodes, connectivity=4, ltype=cv2.CV_32S)
+    # Components too small to be objects (strips cut off by edges) are not seeds: they
+    # join the region they continue, like the edge pixels.
+    counts = np.bincount(labels.ravel(), minlength=n)
+    keep = counts >= min_seed_px
+    keep[0] = False
+    remap = np.zeros(n, dtype=np.int32)
+    n = int(keep.sum())
+    remap[keep] = np.arange(1, n + 1, dtype=np.int32)
+    labels = remap[labels]
+    todo = candidate & (labels == 0)
+    if n and todo.any():
+        dist, (ri, ci) = ndimage.distance_transform_edt(labels == 0, return_indices=True)
+        z = depth_m
+        step = np.float32(np.tan(np.radians(config.max_incidence_deg)) / fx_px)
+        zn = z[ri, ci]
+        with np.errstate(invalid="ignore"):
+            thr = (zn * step + np.float32(config.jump_k_sigma) * config.sigma_z_m(zn)) * dist
+            ok = (
+                todo
+                & (dist <= config.smooth_window_px + config.crease_step_px)
+                & (np.abs(z - zn) <= thr)
+            )
+        labels[ok] = labels[ri[ok], ci[ok]]
+    return labels, n

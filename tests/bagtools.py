@@ -244,3 +244,115 @@ def write_bag(path: Path, spec: BagSpec, fmt: str = "ros1") -> Path:
         for ns, topic, msg, msgtype in messages:
             writer.write(conns[topic], ns, serialize(msg, msgtype))
     return path
+
+
+def write_frames_bag(
+    path: Path,
+    frames: list,
+    times_s: list[float],
+    T_base_camera: np.ndarray,
+    fmt: str = "ros1",
+    color_encoding: str = "bgr8",
+    depth_encoding: str = "16UC1",
+) -> Path:
+    """A bag of given frames (e.g. simulated) whose TF reproduces each frame's pose.
+
+    ``map -> odom`` is fixed, ``odom -> base_footprint`` follows the frames (sampled at
+    each image stamp and halfway between), ``base_footprint -> camera_optical`` is
+    static (``T_base_camera``).
+    """
+    from rosbags.rosbag1 import Writer as Writer1
+    from rosbags.rosbag2 import StoragePlugin
+    from rosbags.rosbag2 import Writer as Writer2
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    ros1 = fmt == "ros1"
+    typestore = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
+    if "tf2_msgs/msg/TFMessage" not in typestore.types:
+        typestore.register(
+            get_types_from_msg(
+                "geometry_msgs/TransformStamped[] transforms", "tf2_msgs/msg/TFMessage"
+            )
+        )
+    T_map_odom_fixed = transform_matrix(
+        [0.4, -0.3, 0.0], Rotation.from_euler("z", 15, degrees=True).as_quat()
+    )
+    T_camera_base = np.linalg.inv(T_base_camera)
+    T_odom_map = np.linalg.inv(T_map_odom_fixed)
+    msgs: list[tuple[int, str, object, str]] = []
+
+    def put(t_s, topic, msg, msgtype):
+        msgs.append((round(t_s * 1e9), topic, msg, msgtype))
+
+    tf_type = "tf2_msgs/msg/TFMessage"
+    t_first = times_s[0] - 0.05
+    put(
+        t_first,
+        "/tf_static",
+        _tf_message(
+            typestore,
+            [
+                (t_first, "map", "odom", T_map_odom_fixed),
+                (t_first, "base_footprint", "camera_optical", T_base_camera),
+            ],
+        ),
+        tf_type,
+    )
+    for frame, t_s in zip(frames, times_s, strict=True):
+        T_odom_base = T_odom_map @ frame.T_world_camera @ T_camera_base
+        # Two samples around the stamp with the same pose: interpolation gives it exactly.
+        for dt in (-0.01, 0.01):
+            put(
+                t_s + dt,
+                "/tf",
+                _tf_message(typestore, [(t_s + dt, "odom", "base_footprint", T_odom_base)]),
+                tf_type,
+            )
+        put(
+            t_s,
+            "/camera/color/image_raw",
+            _image(typestore, t_s, "camera_optical", rgb_to_image(frame.color, color_encoding)),
+            "sensor_msgs/msg/Image",
+        )
+        put(
+            t_s + 0.003,
+            "/camera/aligned_depth_to_color/image_raw",
+            _image(
+                typestore,
+                t_s + 0.003,
+                "camera_optical",
+                depth_to_image(frame.depth_m, depth_encoding),
+            ),
+            "sensor_msgs/msg/Image",
+        )
+        f = camera_info_fields(frame.intrinsics)
+        roi = typestore.types["sensor_msgs/msg/RegionOfInterest"](
+            x_offset=0, y_offset=0, height=0, width=0, do_rectify=False
+        )
+        names = {k: (k if ros1 else k.lower()) for k in ("D", "K", "R", "P")}
+        info = typestore.types["sensor_msgs/msg/CameraInfo"](
+            header=_header(typestore, t_s, "camera_optical"),
+            height=f["height"],
+            width=f["width"],
+            distortion_model=f["distortion_model"],
+            **{names[k]: f[k] for k in ("D", "K", "R", "P")},
+            binning_x=0,
+            binning_y=0,
+            roi=roi,
+        )
+        put(t_s, "/camera/color/camera_info", info, "sensor_msgs/msg/CameraInfo")
+    msgs.sort(key=lambda m: m[0])
+    if ros1:
+        writer, serialize = Writer1(path), typestore.serialize_ros1
+    else:
+        plugin = StoragePlugin.MCAP if fmt == "ros2-mcap" else StoragePlugin.SQLITE3
+        writer = Writer2(path, version=9, storage_plugin=plugin)
+        serialize = typestore.serialize_cdr
+    with writer:
+        conns = {}
+        for _, topic, _, msgtype in msgs:
+            if topic not in conns:
+                conns[topic] = writer.add_connection(topic, msgtype, typestore=typestore)
+        for ns, topic, msg, msgtype in msgs:
+            writer.write(conns[topic], ns, serialize(msg, msgtype))
+    return path

@@ -119,8 +119,17 @@ def test_alarm_on_confirmation_of_high_and_on_raise():
     (event,) = res.events
     assert event.kind == "severity_changed" and event.alarm
     assert event.previous_severity is Severity.MODERATE and event.severity is Severity.HIGH
-    res = hm.update([hazard(severity=Severity.MODERATE)], frame_from(t_s=4))
-    assert kinds(res.events) == ["severity_changed"] and res.alarms == []  # lowered: no alarm
+    # A lowering counts only once it holds for severity_window (5) detections; no alarm.
+    later = [
+        hm.update([hazard(severity=Severity.MODERATE)], frame_from(t_s=4 + i)).events
+        for i in range(5)
+    ]
+    assert [kinds(e) for e in later] == [[], [], [], [], ["severity_changed"]]
+    assert later[4][0].severity is Severity.MODERATE and not later[4][0].alarm
+    # A one-frame flicker up is an immediate raise, and the alarm goes out once.
+    res = hm.update([hazard(severity=Severity.HIGH)], frame_from(t_s=10))
+    assert len(res.alarms) == 1
+    assert hm.update([hazard(severity=Severity.MODERATE)], frame_from(t_s=11)).events == []
     hm2 = HazardMap(CFG)
     confirmed = [hm2.update([hazard()], frame_from(t_s=i)).alarms for i in range(3)]
     assert [len(a) for a in confirmed] == [0, 0, 1] and confirmed[2][0].kind == "confirmed"

@@ -72,6 +72,9 @@ class HazardMapConfig:
     tentative_timeout_s: float = 30.0
     #: The position is the mean of at most this many latest detections (lets it settle).
     position_window: int = 20
+    #: A track's severity is the highest of its last this many detections: a raise
+    #: counts at once, a lowering only when it holds (no alarm flicker).
+    severity_window: int = 5
     #: SQLite file of hazards and events (None: in memory only).
     db_path: str | None = None
 
@@ -84,9 +87,10 @@ class HazardMapConfig:
                 source, f"unknown tracking parameter(s) {unknown} (known: {sorted(known)})"
             )
         cfg = cls(**data)
-        if cfg.confirm_after_frames < 1 or cfg.clear_after_empty_views < 1:
+        if min(cfg.confirm_after_frames, cfg.clear_after_empty_views, cfg.severity_window) < 1:
             raise InputError(
-                source, "confirm_after_frames and clear_after_empty_views must be >= 1"
+                source,
+                "confirm_after_frames, clear_after_empty_views and severity_window must be >= 1",
             )
         if cfg.match_radius_m <= 0:
             raise InputError(source, "match_radius_m must be positive")
@@ -156,6 +160,8 @@ class _TrackState:
     track: TrackedHazard
     positions: list[np.ndarray]
     category_votes: dict[str, int]
+    labels: dict[str, str]  # latest label per category
+    severities: list[Severity]
 
 
 @dataclass
@@ -197,7 +203,11 @@ class HazardMap:
         if store is not None:
             for t in store.load("live"):
                 self._tracks[t.track_id] = _TrackState(
-                    t, [np.asarray(t.position_world, float)], {t.category: t.seen_count}
+                    t,
+                    [np.asarray(t.position_world, float)],
+                    {t.category: t.seen_count},
+                    {t.category: t.label},
+                    [t.severity],
                 )
             self._next_id = store.next_track_id()
             if self._tracks:
@@ -311,7 +321,9 @@ class HazardMap:
             reason=h.reason,
             last_frame_id=frame_id,
         )
-        self._tracks[tid] = _TrackState(track, [p], {h.category: 1})
+        self._tracks[tid] = _TrackState(
+            track, [p], {h.category: 1}, {h.category: h.label}, [h.severity]
+        )
         events = [self._event("appeared", track, t_s, frame_id)]
         events += self._maybe_confirm(track, t_s, frame_id)
         return tid, events
@@ -326,16 +338,21 @@ class HazardMap:
         t.empty_count = 0
         t.last_seen_s = t_s
         t.last_frame_id = frame_id
-        t.label, t.reason = h.label, h.reason
         st.category_votes[h.category] = st.category_votes.get(h.category, 0) + 1
-        # Majority category; a tie keeps the current one.
+        st.labels[h.category] = h.label
+        # Majority category (a tie keeps the current one), and its latest label.
         best = max(st.category_votes.values())
         if st.category_votes.get(t.category, 0) < best:
             t.category = max(st.category_votes, key=lambda c: st.category_votes[c])
+        t.label = st.labels[t.category]
+        if h.category == t.category:
+            t.reason = h.reason
+        st.severities = [*st.severities, h.severity][-self.config.severity_window :]
+        severity = max(st.severities, key=lambda s: s.rank)
         events: list[HazardEvent] = []
-        if h.severity is not t.severity:
-            old, t.severity = t.severity, h.severity
-            raised = h.severity.rank > old.rank
+        if severity is not t.severity:
+            old, t.severity = t.severity, severity
+            raised = severity.rank > old.rank
             events.append(
                 self._event(
                     "severity_changed",
@@ -343,7 +360,7 @@ class HazardMap:
                     t_s,
                     frame_id,
                     previous_severity=old,
-                    alarm=t.confirmed and raised and _is_alarm_severity(h.severity),
+                    alarm=t.confirmed and raised and _is_alarm_severity(severity),
                 )
             )
         return events + self._maybe_confirm(t, t_s, frame_id)

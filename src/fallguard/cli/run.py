@@ -1,0 +1,206 @@
+"""``fallguard run SOURCE --out DIR``: a whole recording to a hazard report and history.
+
+SOURCE is anything :func:`fallguard.io.open_source` reads (ROS bag, TUM folder, frame
+folder, PCD). Writes into DIR:
+
+- ``detections.jsonl``: one ``fallguard detect`` document per frame, plus ``tracking``
+  (the track id of each hazard and the frame's events);
+- ``hazards.db``: the SQLite hazard history (``--db`` elsewhere); an existing one is
+  continued, as on the robot;
+- ``images/NAME.jpg`` with ``--images``: the annotated frames;
+- ``summary.json``: frames, errors, hazards per severity, tracked hazards, events, speed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+log = logging.getLogger(__name__)
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "run",
+        help="process a recording (bag, TUM, folder): per-frame JSON, hazard history, summary",
+        description="Run the detector on every frame of a source, track the hazards in the "
+        "world frame, and write detections.jsonl, the hazard history (SQLite) and a summary.",
+    )
+    parser.add_argument("source", help="ROS bag (.bag, ROS 2 folder), TUM folder, frame folder")
+    parser.add_argument("--out", required=True, help="output folder")
+    parser.add_argument("--images", action="store_true", help="also write annotated images")
+    parser.add_argument("--config", help="TOML config: pipeline tables and [tracking]")
+    parser.add_argument("--db", help="hazard history database (default OUT/hazards.db)")
+    parser.add_argument("--camera", help="camera file or fx,fy,cx,cy,width,height")
+    parser.add_argument("--depth-scale", type=float, help="metres per depth-PNG unit")
+    parser.add_argument("--max-frames", type=int, help="stop after this many frames")
+    bag = parser.add_argument_group("ROS bags")
+    bag.add_argument("--color-topic", help="color image topic (default: found automatically)")
+    bag.add_argument("--depth-topic", help="aligned depth image topic")
+    bag.add_argument("--info-topic", help="camera_info topic")
+    bag.add_argument("--world-frame", help="TF world frame (default: root of the camera's tree)")
+    bag.add_argument("--camera-frame", help="TF camera optical frame (default: image header)")
+    bag.add_argument("--max-pair-dt", type=float, help="color/depth pairing tolerance, s")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.set_defaults(func=run)
+
+
+def open_run_source(args: argparse.Namespace) -> Any:
+    """The frame source; ROS bags get the topic/frame options."""
+    from fallguard.io import open_source
+    from fallguard.io.rosbag import RosbagSource, is_rosbag
+
+    path = Path(args.source)
+    bag_options = {
+        "color_topic": args.color_topic,
+        "depth_topic": args.depth_topic,
+        "info_topic": args.info_topic,
+        "world_frame": args.world_frame,
+        "camera_frame": args.camera_frame,
+    }
+    if args.max_pair_dt is not None:
+        bag_options["max_pair_dt_s"] = args.max_pair_dt
+    given = {k: v for k, v in bag_options.items() if v is not None}
+    if is_rosbag(path) and given:
+        camera = None
+        if args.camera:
+            from fallguard.io.images import resolve_camera
+
+            camera = resolve_camera(args.camera).intrinsics
+        return RosbagSource(path, camera=camera, **given)
+    if given:
+        from fallguard.errors import InputError
+
+        raise InputError(
+            path, f"{', '.join('--' + k.replace('_', '-') for k in given)}: only for ROS bags"
+        )
+    return open_source(path, camera=args.camera, depth_scale_m=args.depth_scale)
+
+
+def run(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from fallguard.errors import InputError
+    from fallguard.pipeline import Pipeline
+    from fallguard.runconfig import load_run_config
+    from fallguard.tracking import HazardMap, HazardStore
+
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    pipeline_config, tracking_config = load_run_config(args.config)
+    annotate = None
+    if args.images:
+        try:
+            from fallguard.output.annotate import annotate_frame as annotate
+        except ImportError as exc:
+            raise InputError("--images", f"annotated images are not available ({exc})") from None
+        (out / "images").mkdir(exist_ok=True)
+    source = open_run_source(args)
+    db_path = Path(args.db or tracking_config.db_path or out / "hazards.db")
+    store = HazardStore(db_path)
+    hazard_map = HazardMap(tracking_config, store)
+    pipeline = Pipeline(pipeline_config)
+
+    total = len(source) if args.max_frames is None else min(len(source), args.max_frames)
+    severities: Counter[str] = Counter()
+    frames_with_hazards = 0
+    processed = 0
+    failed: list[str] = []
+    t_start = time.perf_counter()
+    pipeline_ms = 0.0
+    with (
+        (out / "detections.jsonl").open("w") as jsonl,
+        tqdm(total=total, unit="frame", disable=args.quiet, file=sys.stderr) as bar,
+    ):
+        for frame in source.iter_frames(skip_bad=True):
+            if processed >= total:
+                break
+            try:
+                result = pipeline.process(frame)
+            except Exception as exc:  # one bad frame never stops a run
+                failed.append(f"{frame.frame_id}: {type(exc).__name__}: {exc}")
+                log.warning("frame %s failed: %s: %s", frame.frame_id, type(exc).__name__, exc)
+                bar.update(1)
+                continue
+            pipeline_ms += result.timings_ms.get("total", 0.0)
+            update = hazard_map.update(result.hazards, frame, result.floor)
+            doc = result.to_json()
+            doc["tracking"] = {
+                "pose_known": frame.T_world_camera is not None,
+                "track_ids": update.track_ids,
+                "events": [e.to_json() for e in update.events],
+            }
+            jsonl.write(json.dumps(doc) + "\n")
+            if annotate is not None:
+                _write_image(annotate, frame, result, out / "images" / f"{frame.frame_id}.jpg")
+            severities.update(h.severity.value for h in result.hazards)
+            frames_with_hazards += bool(result.hazards)
+            processed += 1
+            bar.update(1)
+            bar.set_postfix(hazards=len(result.hazards), tracked=len(hazard_map.confirmed))
+    elapsed_s = time.perf_counter() - t_start
+    source_errors = [str(e) for e in getattr(source, "errors", [])]
+    summary = {
+        "source": source.describe(),
+        "out": str(out),
+        "database": str(db_path),
+        "frames": {
+            "in_source": len(source),
+            "processed": processed,
+            "bad_input": len(source_errors),
+            "failed": len(failed),
+            "with_hazards": frames_with_hazards,
+        },
+        "detections_by_severity": dict(severities),
+        "tracked_hazards": [t.to_json() for t in hazard_map.confirmed],
+        "tentative_hazards": sum(not t.confirmed for t in hazard_map.tracks),
+        "events": store.counts(),
+        "speed": {
+            "wall_s": round(elapsed_s, 2),
+            "frames_per_s": round(processed / elapsed_s, 2) if elapsed_s > 0 else None,
+            "pipeline_ms_per_frame": round(pipeline_ms / processed, 1) if processed else None,
+        },
+        "errors": (source_errors + failed)[:50],
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    store.close()
+    _print_summary(summary)
+    return 0 if processed or not total else 1
+
+
+def _write_image(annotate: Any, frame: Any, result: Any, path: Path) -> None:
+    import cv2
+
+    image_rgb = annotate(frame, result)
+    cv2.imwrite(str(path), image_rgb[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, 90])
+
+
+def _print_summary(s: dict[str, Any]) -> None:
+    f = s["frames"]
+    print(
+        f"{f['processed']} of {f['in_source']} frames processed "
+        f"({f['bad_input']} bad input, {f['failed']} failed), "
+        f"{f['with_hazards']} with hazards; "
+        f"{s['speed']['frames_per_s']} frames/s"
+    )
+    tracked = s["tracked_hazards"]
+    print(f"{len(tracked)} confirmed hazards (history in {s['database']}):")
+    for t in tracked:
+        x, y, z = t["position_world"]
+        print(
+            f"  #{t['track_id']} {t['label']} [{t['category']}] {t['severity']} "
+            f"at ({x:.2f}, {y:.2f}, {z:.2f}) m, seen {t['seen_count']}x"
+        )
+    e = s["events"]
+    print(
+        f"events: {e['appeared']} appeared, {e['confirmed']} confirmed, "
+        f"{e['severity_changed']} severity changes, {e['cleared']} cleared"
+    )
+    print(f"wrote {s['out']}/detections.jsonl and summary.json")

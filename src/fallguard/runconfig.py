@@ -1,0 +1,37 @@
+"""One config file for a run: the pipeline's TOML plus a ``[tracking]`` table.
+
+``[tracking]`` holds :class:`fallguard.tracking.HazardMapConfig` fields (e.g.
+``confirm_after_frames``, ``clear_after_empty_views``, ``db_path``); every other table
+is the pipeline's (see :meth:`fallguard.pipeline.PipelineConfig.from_file`). Relative
+paths are relative to the file. Used by ``fallguard run`` and the ROS node.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+from typing import Any
+
+from fallguard.errors import InputError
+from fallguard.tracking.hazard_map import HazardMapConfig
+
+
+def load_run_config(path: str | Path | None) -> tuple[Any, HazardMapConfig]:
+    """``(PipelineConfig, HazardMapConfig)`` from a TOML file, or the defaults for None."""
+    from fallguard.pipeline import PipelineConfig
+
+    if path is None or str(path) == "":
+        return PipelineConfig(), HazardMapConfig()
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise InputError(path, "config file not found") from None
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise InputError(path, f"cannot read the config ({exc})") from None
+    tracking = dict(data.pop("tracking", {}))
+    db = tracking.get("db_path")
+    if db and not Path(db).is_absolute():
+        tracking["db_path"] = str(path.parent / db)
+    pipeline = PipelineConfig.from_dict(data, str(path), base_dir=path.parent)
+    return pipeline, HazardMapConfig.from_dict(tracking, f"{path} [tracking]")

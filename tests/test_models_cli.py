@@ -1,4 +1,4 @@
-"""`fallguard detect`, `fallguard classify` and `fallguard bench models` end to end."""
+"""`fallguard detect2d`, `fallguard classify` and `fallguard bench models` end to end."""
 
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ def chelsea_png(tmp_path: Path) -> Path:
 
 
 def test_detect_json(chelsea_png: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["detect", str(chelsea_png), "--json", "--score-threshold", "0.4"]) == 0
+    assert main(["detect2d", str(chelsea_png), "--json", "--score-threshold", "0.4"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["detector"] == "nanodet"
     assert [d["class_name"] for d in out["detections"]] == ["cat"]
@@ -35,9 +35,9 @@ def test_classify_text(chelsea_png: Path, capsys: pytest.CaptureFixture[str]) ->
 
 
 def test_detect_bad_inputs(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["detect", str(tmp_path / "none.png")]) == 2
+    assert main(["detect2d", str(tmp_path / "none.png")]) == 2
     assert "none.png" in capsys.readouterr().err
-    assert main(["detect", "x.png", "--detector", "darknet", "--model", "no.cfg"]) == 2
+    assert main(["detect2d", "x.png", "--detector", "darknet", "--model", "no.cfg"]) == 2
     assert "no.cfg: darknet cfg file does not exist" in capsys.readouterr().err
 
 

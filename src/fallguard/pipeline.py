@@ -349,6 +349,46 @@ class Pipeline:
         return named
 
 
+def make_frame(
+    color: np.ndarray,
+    depth_m: np.ndarray | None,
+    intrinsics: Any,
+    T_world_camera: np.ndarray | None = None,
+    frame_id: str = "",
+    timestamp_s: float = 0.0,
+    source: str = "frame",
+) -> tuple[Frame, list[str]]:
+    """A Frame from arrays, degrading instead of failing on a depth image of the wrong size.
+
+    Parameters
+    ----------
+    color : (H, W, 3) uint8 RGB
+    depth_m : (H', W') float metres or None
+    intrinsics : CameraIntrinsics of the color image
+
+    Returns
+    -------
+    (frame, warnings): a depth image of another size than the color is dropped (RGB path
+    only) with a warning. A color image of another size than the camera is an InputError.
+    """
+    warnings: list[str] = []
+    if depth_m is not None and np.asarray(depth_m).shape != np.asarray(color).shape[:2]:
+        d, c = np.asarray(depth_m).shape, np.asarray(color).shape
+        warnings.append(
+            f"{source}: depth is {d[1]}x{d[0]} but color is {c[1]}x{c[0]}: RGB path only"
+        )
+        depth_m = None
+    frame = Frame(
+        color=color,
+        depth_m=depth_m,
+        intrinsics=intrinsics,
+        T_world_camera=T_world_camera,
+        timestamp_s=timestamp_s,
+        frame_id=frame_id,
+    )
+    return frame, warnings
+
+
 def _store_world_footprints(objects: list[DepthObject], frame: Frame, n_points: int) -> None:
     """World (x, y) of up to ``n_points`` mask points per object, in ``obj.extra``."""
     from fallguard.geometry import backproject_pixels, transform_points

@@ -1,69 +1,224 @@
-"""``fallguard detect IMAGE...``: run a 2D detector (bundled NanoDet, YOLO ONNX, darknet)."""
+"""``fallguard detect``: fall hazards in RGB-D frames, as a table, JSON and an image.
+
+Two forms::
+
+    fallguard detect --color C.png --depth D.png --camera K.json [--pose T.json]
+                     [--map map.yaml] [--json out.json] [--image out.png]
+    fallguard detect SOURCE [--camera K] [--map map.yaml] [--json out.json|DIR] [--image DIR]
+
+SOURCE is anything ``fallguard info`` reads (frame folder, TUM sequence, PCD, ROS bag);
+its frames are processed one by one. With several frames, ``--json`` and ``--image``
+name folders (one ``NAME.json`` / ``NAME.png`` per frame) unless ``--json`` ends in
+``.jsonl`` (one document per line).
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
-
-DETECTORS = ("nanodet", "yolo-onnx", "darknet")
+import sys
+from pathlib import Path
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "detect",
-        help="detect COCO objects in color images",
-        description="Print the boxes a detector finds in each image (pixels, class, score). "
-        "nanodet is bundled; yolo-onnx takes an Ultralytics .onnx export, darknet a .cfg "
-        "(with the .weights beside it or --weights).",
+        help="detect fall hazards in RGB-D frames (both paths, fusion, rules)",
+        description="Run the whole pipeline: COCO detector + depth-in-box localization, "
+        "floor fit + obstacle segmentation + ImageNet naming, fusion, and the hazard rules "
+        "(semantic map, heights, categories). Prints a hazard table per frame.",
     )
-    parser.add_argument("images", nargs="+", help="PNG or JPEG color images")
-    parser.add_argument("--detector", choices=DETECTORS, default="nanodet")
-    parser.add_argument("--model", help="model file (.onnx, or darknet .cfg)")
-    parser.add_argument("--weights", help="darknet .weights (default: beside the cfg)")
-    parser.add_argument("--names", help="class names file, one per line (default COCO)")
-    parser.add_argument("--score-threshold", type=float, default=0.35)
-    parser.add_argument("--nms-iou", type=float, default=0.5)
-    parser.add_argument("--max-detections", type=int, default=100)
-    parser.add_argument("--input-size", type=int, help="square network input, px")
-    parser.add_argument("--threads", type=int, default=2, help="CPU threads per forward")
-    parser.add_argument("--json", action="store_true", help="one JSON object per image")
+    parser.add_argument("source", nargs="?", help="frame folder, TUM, PCD, bag (or use --color)")
+    parser.add_argument("--color", help="color image (PNG/JPEG)")
+    parser.add_argument("--depth", help="16-bit depth PNG registered to the color image")
+    parser.add_argument(
+        "--camera", help="camera file (JSON or ROS camera_info YAML) or fx,fy,cx,cy,width,height"
+    )
+    parser.add_argument("--depth-scale", type=float, help="metres per depth-PNG unit")
+    parser.add_argument("--pose", help='JSON file with {"T_world_camera": 4x4} (world z up)')
+    parser.add_argument("--map", help="ROS map_server YAML of the home (world frame)")
+    parser.add_argument("--rules", help="rule file overriding fallguard/data/rules.toml")
+    parser.add_argument("--config", help="pipeline config TOML (PipelineConfig.from_file)")
+    parser.add_argument("--detector", help="nanodet (bundled), yolo-onnx or darknet")
+    parser.add_argument("--detector-path", help="model file of the detector (.onnx / .cfg)")
+    parser.add_argument(
+        "--localization",
+        choices=("histogram", "kmeans", "double_threshold"),
+        help="depth-in-box method of the RGB path",
+    )
+    parser.add_argument("--json", dest="json_out", help="write the detections JSON here")
+    parser.add_argument("--image", dest="image_out", help="write the annotated image here")
+    parser.add_argument("--max-frames", type=int, help="stop after this many frames")
+    parser.add_argument("--quiet", action="store_true", help="no table, only the files")
     parser.set_defaults(func=run)
 
 
-def run(args: argparse.Namespace) -> int:
-    from fallguard.io.images import read_color
-    from fallguard.models.detector import load_detector
+def hazard_table(result) -> str:
+    """Text table of one frame's hazards and ruled-out objects."""
+    import numpy as np
 
-    det = load_detector(
-        args.detector,
-        args.model,
-        weights=args.weights,
-        class_names=args.names,
-        score_threshold=args.score_threshold,
-        nms_iou=args.nms_iou,
-        max_detections=args.max_detections,
-        input_size_px=args.input_size,
-        intra_op_threads=args.threads,
+    head = (
+        f"{'id':>3} {'label':<18} {'category':<18} {'severity':<9} {'sources':<10} "
+        f"{'dist m':>6} {'world (x, y) m':<15} reason"
     )
-    for path in args.images:
-        dets = det.detect(read_color(path))
-        if args.json:
-            rows = [
-                {
-                    "class_id": d.class_id,
-                    "class_name": d.class_name,
-                    "score": round(d.score, 4),
-                    "box_px": [round(v, 1) for v in d.box_px],
-                }
-                for d in dets
-            ]
-            print(json.dumps({"image": path, "detector": det.name, "detections": rows}))
-            continue
-        print(f"{path}: {len(dets)} detection(s) by {det.name}")
-        for d in dets:
-            x0, y0, x1, y1 = d.box_px
-            print(
-                f"  {d.class_name:16s} {d.score:5.2f}  "
-                f"box ({x0:.0f}, {y0:.0f}) - ({x1:.0f}, {y1:.0f}) px"
-            )
+    rows = [f"frame {result.frame_id or '-'}: {len(result.hazards)} hazard(s)", head]
+    for h in list(result.hazards) + list(result.ruled_out):
+        dist = f"{np.linalg.norm(h.position_camera):6.2f}" if h.position_camera else "     -"
+        world = (
+            f"({h.position_world[0]:5.2f}, {h.position_world[1]:5.2f})" if h.position_world else "-"
+        )
+        sev = h.severity.value if h.is_hazard else "ruled out"
+        rows.append(
+            f"{h.id:>3} {h.label[:18]:<18} {h.category:<18} {sev:<9} "
+            f"{'+'.join(h.sources):<10} {dist} {world:<15} {h.reason}"
+        )
+    for w in result.warnings:
+        rows.append(f"  warning: {w}")
+    t = result.timings_ms
+    rows.append(
+        "  time: "
+        + ", ".join(f"{k} {v:.1f} ms" for k, v in t.items() if k != "total")
+        + f"; total {t.get('total', float('nan')):.1f} ms"
+    )
+    return "\n".join(rows)
+
+
+def _config(args: argparse.Namespace):
+    from fallguard.pipeline import PipelineConfig
+    from fallguard.rgb.localize import LocalizeConfig
+
+    cfg = PipelineConfig.from_file(args.config) if args.config else PipelineConfig()
+    if args.map:
+        cfg.map_file = args.map
+    if args.rules:
+        cfg.rules_file = args.rules
+    if args.detector:
+        cfg.detector = args.detector
+    if args.detector_path:
+        cfg.detector_path = args.detector_path
+    if args.localization:
+        fields = dict(vars(cfg.localization))
+        fields["method"] = args.localization
+        cfg.localization = LocalizeConfig(**fields)
+    return cfg
+
+
+def _pair_frame(args: argparse.Namespace):
+    """The --color/--depth/--camera frame and the warnings of degraded input."""
+    from fallguard.errors import InputError
+    from fallguard.io.camera_file import camera_from_spec
+    from fallguard.io.folder import read_pose_json
+    from fallguard.io.images import read_color, read_depth_png
+    from fallguard.pipeline import make_frame
+
+    if not args.camera:
+        raise InputError("--camera", "needed with --color (camera file or fx,fy,cx,cy,w,h)")
+    cam = camera_from_spec(args.camera)
+    scale = args.depth_scale or cam.depth_scale_m or 0.001
+    color = read_color(args.color)
+    depth = read_depth_png(args.depth, scale) if args.depth else None
+    pose = read_pose_json(Path(args.pose)) if args.pose else None
+    name = Path(args.color).stem.removesuffix("_color")
+    return make_frame(color, depth, cam.intrinsics, pose, frame_id=name, source=args.color)
+
+
+def _outputs(path: str | None, n_frames_hint: int, frame_id: str, suffix: str) -> Path | None:
+    if path is None:
+        return None
+    p = Path(path)
+    if n_frames_hint == 1 and p.suffix:
+        return p
+    p.mkdir(parents=True, exist_ok=True)
+    return p / f"{frame_id or 'frame'}{suffix}"
+
+
+def run(args: argparse.Namespace) -> int:
+    from fallguard.errors import InputError
+    from fallguard.output.annotate import write_annotated
+    from fallguard.pipeline import Pipeline
+
+    if (args.source is None) == (args.color is None):
+        raise InputError("detect", "give either SOURCE or --color (with --depth and --camera)")
+    pipeline = Pipeline(_config(args))
+
+    def frames():
+        if args.color:
+            frame, warnings = _pair_frame(args)
+            yield frame, warnings, 1
+            return
+        from fallguard.io.camera_file import camera_from_spec
+        from fallguard.io.sources import open_source
+
+        camera = camera_from_spec(args.camera) if args.camera else None
+        source = open_source(args.source, camera=camera, depth_scale_m=args.depth_scale)
+        n = len(source) if hasattr(source, "__len__") else 0
+        pose = None
+        if args.pose:
+            from fallguard.io.folder import read_pose_json
+
+            pose = read_pose_json(Path(args.pose))
+        for frame in source.iter_frames(skip_bad=True):
+            if pose is not None and frame.T_world_camera is None:
+                frame.T_world_camera = pose
+            yield frame, [], n
+        for err in getattr(source, "errors", []):
+            print(f"fallguard detect: skipped bad frame: {err}", file=sys.stderr)
+
+    jsonl = None
+    if args.json_out and args.json_out.endswith(".jsonl"):
+        Path(args.json_out).parent.mkdir(parents=True, exist_ok=True)
+        jsonl = open(args.json_out, "w", encoding="utf-8")  # noqa: SIM115
+    n_done = 0
+    try:
+        for frame, extra_warnings, n_hint in frames():
+            if args.max_frames is not None and n_done >= args.max_frames:
+                break
+            result = pipeline.process(frame)
+            result.warnings[:0] = extra_warnings
+            n_done += 1
+            doc = result.to_json()
+            if jsonl is not None:
+                jsonl.write(json.dumps(doc) + "\n")
+            else:
+                out = _outputs(args.json_out, n_hint, frame.frame_id, ".json")
+                if out is not None:
+                    out.parent.mkdir(parents=True, exist_ok=True)
+                    out.write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
+            img = _outputs(args.image_out, n_hint, frame.frame_id, ".png")
+            if img is not None:
+                img.parent.mkdir(parents=True, exist_ok=True)
+                write_annotated(str(img), frame.color, result)
+            if not args.quiet:
+                print(hazard_table(result), flush=True)
+    finally:
+        if jsonl is not None:
+            jsonl.close()
+    if n_done == 0:
+        raise InputError(args.source or args.color, "no frame could be read")
     return 0
+
+
+def detect_simulated(frame, truth, out_dir: str | Path, name: str = "paper_scene") -> str:
+    """Run the pipeline on a simulated frame with the map of its walls and furniture.
+
+    Writes ``NAME_map.yaml`` + ``.pgm`` (the semantic map built from the truth),
+    ``NAME_detections.json`` and ``NAME_annotated.png`` into ``out_dir``; returns the
+    hazard table. Used by ``fallguard demo``.
+    """
+    from fallguard.eval.hazards import map_from_truth
+    from fallguard.hazards.semantic_map import save_map
+    from fallguard.output.annotate import write_annotated
+    from fallguard.pipeline import Pipeline, PipelineConfig
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    cfg = PipelineConfig()
+    semantic_map = map_from_truth(truth)
+    if semantic_map is not None:
+        cfg.map_file = str(save_map(semantic_map, out / f"{name}_map.yaml"))
+    pipeline = Pipeline(cfg)
+    pipeline.process(frame)  # first call warms the models up; the table shows the second
+    result = pipeline.process(frame)
+    (out / f"{name}_detections.json").write_text(json.dumps(result.to_json(), indent=1) + "\n")
+    write_annotated(str(out / f"{name}_annotated.png"), frame.color, result)
+    return hazard_table(result)

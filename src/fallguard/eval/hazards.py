@@ -68,7 +68,8 @@ def map_from_truth(truth: Any, resolution_m: float = MAP_RESOLUTION_M) -> Semant
         return None
     lo = np.min([np.subtract(c, np.divide(s, 2)) for c, s in boxes], axis=0) - MAP_MARGIN_M
     hi = np.max([np.add(c, np.divide(s, 2)) for c, s in boxes], axis=0) + MAP_MARGIN_M
-    return map_from_boxes(boxes, (lo[0], lo[1], hi[0], hi[1]), resolution_m, "simulation truth")
+    bounds = (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
+    return map_from_boxes(boxes, bounds, resolution_m, "simulation truth")
 
 
 @dataclass

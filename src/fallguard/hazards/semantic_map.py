@@ -226,8 +226,8 @@ def save_map(
     cv2.imwrite(str(yaml_path.parent / image_name), img[::-1])
     meta = {
         "image": image_name,
-        "resolution": semantic_map.resolution_m,
-        "origin": [*semantic_map.origin_xy_m, semantic_map.origin_yaw_rad],
+        "resolution": float(semantic_map.resolution_m),
+        "origin": [float(v) for v in (*semantic_map.origin_xy_m, semantic_map.origin_yaw_rad)],
         "negate": 0,
         "occupied_thresh": 0.65,
         "free_thresh": 0.196,

@@ -42,6 +42,39 @@ def box_local(origin_l: np.ndarray, dirs_l: np.ndarray, half_m: np.ndarray) -> n
     return np.where(hit & np.isfinite(t), t, np.inf)
 
 
+def box_interval(origin_l: np.ndarray, dirs_l: np.ndarray, half_m: np.ndarray):
+    """(t_enter, t_exit) of rays through the box ``|p_i| <= half_i`` (enter > exit: miss)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / dirs_l
+        t1 = (-half_m - origin_l) * inv
+        t2 = (half_m - origin_l) * inv
+    t_in = np.max(np.minimum(t1, t2), axis=1)
+    t_out = np.min(np.maximum(t1, t2), axis=1)
+    bad = ~(np.isfinite(t_in) | np.isfinite(t_out))
+    t_in[bad], t_out[bad] = np.inf, -np.inf
+    return t_in, t_out
+
+
+def unit_sphere_interval(origin_l: np.ndarray, dirs_l: np.ndarray):
+    """(t_enter, t_exit) of rays through the unit sphere (enter > exit: miss)."""
+    a = np.einsum("ij,ij->i", dirs_l, dirs_l)
+    b = dirs_l @ origin_l
+    c = float(origin_l @ origin_l) - 1.0
+    disc = b * b - a * c
+    ok = disc >= 0
+    sq = np.sqrt(np.where(ok, disc, 0.0))
+    t_in = np.where(ok, (-b - sq) / a, np.inf)
+    t_out = np.where(ok, (-b + sq) / a, -np.inf)
+    return t_in, t_out
+
+
+def interval_hit(t_in: np.ndarray, t_out: np.ndarray) -> np.ndarray:
+    """First hit in front of the origin of a ray crossing a solid over [t_in, t_out]."""
+    hit = (t_in <= t_out) & (t_out > T_MIN)
+    t = np.where(t_in > T_MIN, t_in, t_out)
+    return np.where(hit, t, np.inf)
+
+
 def unit_sphere(origin_l: np.ndarray, dirs_l: np.ndarray) -> np.ndarray:
     """Unit sphere at the origin of the local frame (dirs need not be unit)."""
     a = np.einsum("ij,ij->i", dirs_l, dirs_l)

@@ -358,24 +358,65 @@ class Ellipsoid(Primitive):
 
 
 @dataclass(kw_only=True)
-class PhotoObject(Ellipsoid):
-    """A photo-textured 3D proxy: an ellipsoid standing on the floor that shows a real
-    photo (e.g. a cat) mapped as a camera-facing projection of its silhouette.
+class RoundedBox(Box):
+    """A box with rounded edges and corners: the box intersected with the ellipsoid of
+    semi-axes ``k * size / 2``, where ``k`` runs from sqrt(3) (``roundness`` 0, the plain
+    box) to 1 (``roundness`` 1, the inscribed ellipsoid).
 
-    The depth path sees the ellipsoid; a color detector sees the photo.
+    Faces: 0-5 the flat parts of the box's faces (as :class:`Box`), 6 the rounded part.
+    """
+
+    roundness: float = 0.5
+
+    def _k(self) -> float:
+        r = float(np.clip(self.roundness, 0.0, 1.0))
+        return float(np.sqrt(3.0) - r * (np.sqrt(3.0) - 1.0))
+
+    def intersect(self, origin, dirs):
+        c, half, R = self._local()
+        o_l, d_l = R.T @ (origin - c), dirs @ R
+        b_in, b_out = raycast.box_interval(o_l, d_l, half)
+        radii = half * self._k()
+        e_in, e_out = raycast.unit_sphere_interval(o_l / radii, d_l / radii)
+        return raycast.interval_hit(np.maximum(b_in, e_in), np.minimum(b_out, e_out))
+
+    def surface(self, points, dirs):
+        out = super().surface(points, dirs)
+        c, half, R = self._local()
+        radii = half * self._k()
+        pl = (points - c) @ R
+        box_res = np.abs(np.max(np.abs(pl) / half, axis=1) - 1.0)
+        ell_res = np.abs(np.sum((pl / radii) ** 2, axis=1) - 1.0)
+        on_round = ell_res < box_res
+        if on_round.any():
+            n = (pl[on_round] / radii**2) @ R.T
+            n /= np.linalg.norm(n, axis=1, keepdims=True)
+            out.normal[on_round] = _facing(n, dirs[on_round])
+            out.face[on_round] = 6
+        return out
+
+
+@dataclass(kw_only=True)
+class PhotoObject(RoundedBox):
+    """A photo-textured 3D proxy: a rounded box standing on the floor that shows a real
+    photo (e.g. a cat) mapped as a camera-facing projection onto its silhouette.
+
+    The depth path sees the rounded box (a blob of the object's size); a color detector
+    sees the photo, upright and undistorted, filling the silhouette's bounding box.
     """
 
     category: str = "animal"
+    roundness: float = 0.6
     texture: Texture = field(default_factory=lambda: Photo(np.full((2, 2, 3), 128, np.uint8)))
 
     @classmethod
     def on_floor(cls, name, x_m, y_m, size_xyz_m, photo: Photo, yaw_deg=0.0, **kw):
         """Standing on z = 0 with footprint centre (x, y) and size (length, width, height)."""
-        radii = tuple(float(s) / 2 for s in size_xyz_m)
+        size = tuple(float(v) for v in size_xyz_m)
         return cls(
             name=name,
-            center_m=(x_m, y_m, radii[2]),
-            radii_m=radii,
+            center_m=(x_m, y_m, size[2] / 2),
+            size_xyz_m=size,
             yaw_deg=yaw_deg,
             texture=photo,
             **kw,

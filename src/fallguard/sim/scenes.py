@@ -68,7 +68,7 @@ def paper_scene(**overrides: Any) -> Scene:
     A wooden floor, walls, a sofa against the front wall and a cabinet and an armchair
     against the side walls; on the floor in front of the robot (1.0-2.3 m): a big and a
     small cat (real photos on ellipsoid proxies), a 2 cm hardback book, and a 5 cm tall
-    black power adapter with its cord lying on the floor.
+    white power adapter with its cord lying on the floor.
 
     Keyword overrides: ``camera_height_m`` (1.1), ``camera_pitch_deg`` (40),
     ``camera_x_m``, ``camera_y_m``, ``camera_yaw_deg`` (0), ``intrinsics``, ``light``,
@@ -118,7 +118,7 @@ def paper_scene(**overrides: Any) -> Scene:
         Box.on_floor(
             "cabinet",
             2.7,
-            -1.35,
+            -1.375,  # against the right wall (inner face y = -1.6)
             (0.8, 0.45, 0.9),
             kind="furniture",
             category="furniture",
@@ -127,7 +127,7 @@ def paper_scene(**overrides: Any) -> Scene:
         Box.on_floor(
             "armchair",
             2.1,
-            1.2,
+            1.225,  # against the left wall (inner face y = 1.6)
             (0.75, 0.75, 0.7),
             kind="furniture",
             category="furniture",
@@ -139,7 +139,7 @@ def paper_scene(**overrides: Any) -> Scene:
     r_cord = 0.0035
     objects += [
         PhotoObject.on_floor("cat", 1.4, 0.4, (0.45, 0.25, 0.30), tx.cat_photo(0), yaw_deg=85.0),
-        PhotoObject.on_floor("cat", 2.0, -0.5, (0.34, 0.19, 0.23), tx.cat_photo(1), yaw_deg=100.0),
+        PhotoObject.on_floor("cat", 2.0, -0.5, (0.38, 0.21, 0.26), tx.cat_photo(1), yaw_deg=95.0),
         # Long side across the view so the cover reads upright from the robot.
         Slab.on_floor(
             "book",
@@ -164,7 +164,7 @@ def paper_scene(**overrides: Any) -> Scene:
             points_m=tuple((x, y, r_cord) for x, y in cord),
             radius_m=r_cord,
             category="cable/electronics",
-            texture=tx.Solid((0.12, 0.12, 0.13)),
+            texture=tx.Solid((0.9, 0.9, 0.88)),
             group="power adapter",
         ),
     ]

@@ -437,14 +437,15 @@ def book_textures(
     )
 
 
-def adapter_textures(seed: int = 0, body_rgb=(0.16, 0.16, 0.17)) -> PerFace:
-    """A black plastic mains adapter: matt body with a printed white rating label on top."""
+def adapter_textures(seed: int = 0, body_rgb=(0.86, 0.86, 0.84)) -> PerFace:
+    """A plastic mains adapter (white by default): matt body, printed rating label on top."""
     rng = np.random.default_rng(seed)
     body = np.empty((96, 160, 3), dtype=np.float32)
     mottle = fractal_noise((96, 160), rng, octaves=2)
     body[:] = np.asarray(body_rgb, dtype=np.float32) * (0.9 + 0.2 * mottle[:, :, None])
     top8 = (body * 255).astype(np.uint8)
-    cv2.rectangle(top8, (20, 18), (140, 78), (225, 225, 225), -1)
+    label_rgb = (225, 225, 225) if float(np.mean(body_rgb)) < 0.5 else (200, 200, 196)
+    cv2.rectangle(top8, (20, 18), (140, 78), label_rgb, -1)
     for k, text in enumerate(("INPUT 100-240V~", "OUTPUT 12V 2A", "CE  (R)")):
         cv2.putText(top8, text, (26, 36 + 16 * k), cv2.FONT_HERSHEY_PLAIN, 0.8, (30, 30, 30), 1)
     side = Tiled(body, tile_m=(0.1, 0.06), label="adapter-plastic")

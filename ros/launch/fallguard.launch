@@ -1,0 +1,46 @@
+<?xml version="1.0"?>
+<!-- fallguard: floor-hazard detection on an RGB-D camera.
+     roslaunch fallguard fallguard.launch                       (RealSense topic names)
+     roslaunch fallguard fallguard.launch camera:=/xtion rgb:=rgb depth:=depth_registered \
+         world_frame:=map                                     (TIAGo's Xtion)
+     See docs/ros.md. -->
+<launch>
+  <!-- Camera namespace and the image topics under it (defaults: realsense2_camera with
+       align_depth:=true). -->
+  <arg name="camera" default="/camera"/>
+  <arg name="color_topic" default="$(arg camera)/color/image_raw"/>
+  <arg name="depth_topic" default="$(arg camera)/aligned_depth_to_color/image_raw"/>
+  <arg name="info_topic" default="$(arg camera)/color/camera_info"/>
+  <!-- World frame of the hazard map (z up) and the camera's optical frame (empty: the
+       image header's frame_id). -->
+  <arg name="world_frame" default="map"/>
+  <arg name="camera_frame" default=""/>
+  <!-- Pipeline: a config file and/or single overrides (empty: defaults). -->
+  <arg name="config" default=""/>
+  <arg name="detector" default=""/>
+  <arg name="rules_file" default=""/>
+  <arg name="map_file" default=""/>
+  <!-- Hazard history (SQLite); empty: $ROS_HOME/fallguard_hazards.db. -->
+  <arg name="db_path" default=""/>
+  <arg name="confirm_after_frames" default="3"/>
+  <arg name="clear_after_empty_views" default="5"/>
+  <arg name="output" default="screen"/>
+
+  <node pkg="fallguard" type="fallguard_node" name="fallguard" output="$(arg output)" required="false">
+    <param name="color_topic" value="$(arg color_topic)"/>
+    <param name="depth_topic" value="$(arg depth_topic)"/>
+    <param name="info_topic" value="$(arg info_topic)"/>
+    <param name="world_frame" value="$(arg world_frame)"/>
+    <param name="camera_frame" value="$(arg camera_frame)"/>
+    <param name="config" value="$(arg config)"/>
+    <param name="detector" value="$(arg detector)"/>
+    <param name="rules_file" value="$(arg rules_file)"/>
+    <param name="map_file" value="$(arg map_file)"/>
+    <param name="db_path" value="$(arg db_path)"/>
+    <rosparam subst_value="true">
+      tracking:
+        confirm_after_frames: $(arg confirm_after_frames)
+        clear_after_empty_views: $(arg clear_after_empty_views)
+    </rosparam>
+  </node>
+</launch>

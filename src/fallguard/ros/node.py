@@ -1,0 +1,450 @@
+"""The fallguard ROS 1 node: RGB-D in, hazards, RViz markers and alarms out.
+
+Subscribes (all ``queue_size=1``: old images are dropped by rospy, not queued)
+    ``~color_topic`` sensor_msgs/Image, ``~depth_topic`` sensor_msgs/Image (aligned to
+    color), time-synchronized by ``message_filters.ApproximateTimeSynchronizer``, and
+    ``~info_topic`` sensor_msgs/CameraInfo (the latest one is used).
+Looks up
+    ``T_world_camera`` = ``~world_frame`` <- camera frame (``~camera_frame`` or the color
+    header's frame_id) in TF at the image stamp (``tf2_ros.Buffer``).
+Publishes
+    ``~hazards`` std_msgs/String: JSON, the ``fallguard detect`` schema of the frame plus
+    ``tracking`` (track id per hazard, live tracks, events);
+    ``~markers`` visualization_msgs/MarkerArray: live tracked hazards in the world frame,
+    coloured by severity, with text labels;
+    ``~alarms`` std_msgs/String: JSON, only new (confirmed) or raised ``high``/``critical``
+    hazards, for a task executive to interrupt the current task.
+
+Keeping up: the synchronizer callback only puts the pair into a one-slot buffer; a
+worker thread processes the newest pair and a pair it had no time for is dropped
+(counted in ``node.dropped_frames``). A bad message (unknown encoding, size mismatch,
+no camera_info, no TF) is logged (throttled) and skipped.
+
+Run it with ``roslaunch fallguard fallguard.launch`` (see docs/ros.md) or
+``.venv/bin/python -m fallguard.ros.node _color_topic:=...``.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import threading
+import time
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fallguard.errors import InputError
+from fallguard.frame import CameraIntrinsics, Frame
+from fallguard.hazards.types import Severity
+from fallguard.io.ros_image import image_to_depth_m, image_to_rgb, intrinsics_from_camera_info
+from fallguard.io.tf_tree import transform_matrix
+from fallguard.ros.env import import_rospy
+from fallguard.tracking import HazardMap, HazardMapConfig, TrackedHazard
+
+log = logging.getLogger(__name__)
+
+#: RViz colours (r, g, b) per severity.
+SEVERITY_RGB: dict[Severity, tuple[float, float, float]] = {
+    Severity.NONE: (0.6, 0.6, 0.6),
+    Severity.MODERATE: (1.0, 0.8, 0.0),
+    Severity.HIGH: (1.0, 0.35, 0.0),
+    Severity.CRITICAL: (0.9, 0.0, 0.1),
+}
+#: Opacity of confirmed and of tentative (not yet confirmed) hazards.
+CONFIRMED_ALPHA, TENTATIVE_ALPHA = 0.9, 0.35
+
+
+@dataclass
+class NodeParams:
+    """The node's ROS parameters (private namespace, e.g. ``~color_topic``)."""
+
+    color_topic: str = "/camera/color/image_raw"
+    depth_topic: str = "/camera/aligned_depth_to_color/image_raw"
+    info_topic: str = "/camera/color/camera_info"
+    #: World frame of the hazard map (z up): ``map`` on a robot with localization.
+    world_frame: str = "map"
+    #: Camera optical frame; empty: the color image header's frame_id.
+    camera_frame: str = ""
+    #: Pipeline config file (YAML/JSON); empty: the built-in defaults.
+    config: str = ""
+    #: Overrides of the pipeline config (empty: keep the config's value).
+    detector: str = ""
+    rules_file: str = ""
+    map_file: str = ""
+    #: SQLite file of the hazard history; empty: ~/.ros/fallguard_hazards.db.
+    db_path: str = ""
+    #: Largest color/depth stamp difference the synchronizer pairs.
+    sync_slop_s: float = 0.02
+    #: Messages per topic the synchronizer keeps to find pairs.
+    sync_queue_size: int = 5
+    #: How long to wait for TF at the image stamp.
+    tf_timeout_s: float = 0.1
+    #: Seconds between repeats of one warning.
+    warn_throttle_s: float = 5.0
+    #: Hazard-map parameters (HazardMapConfig fields), e.g. {confirm_after_frames: 3}.
+    tracking: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def from_ros(cls, rospy: Any) -> NodeParams:
+        values: dict[str, Any] = {}
+        for f in fields(cls):
+            name = f"~{f.name}"
+            if rospy.has_param(name):
+                values[f.name] = rospy.get_param(name)
+        return cls(**values)
+
+
+def _default_db_path() -> Path:
+    import os
+
+    ros_home = Path(os.environ.get("ROS_HOME", Path.home() / ".ros"))
+    return ros_home / "fallguard_hazards.db"
+
+
+def build_pipeline(params: NodeParams) -> Any:
+    """The detection pipeline from the config file and the parameter overrides."""
+    import dataclasses
+
+    from fallguard.pipeline import Pipeline, PipelineConfig
+
+    config = PipelineConfig.from_file(params.config) if params.config else PipelineConfig()
+    overrides = {
+        k: v
+        for k, v in (
+            ("detector", params.detector),
+            ("rules_file", params.rules_file),
+            ("map_file", params.map_file),
+        )
+        if v
+    }
+    known = {f.name for f in dataclasses.fields(config)}
+    for key in overrides:
+        if key not in known:
+            raise InputError(f"~{key}", f"not a pipeline setting (settings: {sorted(known)})")
+    return Pipeline(dataclasses.replace(config, **overrides))
+
+
+def frame_from_messages(
+    color_msg: Any,
+    depth_msg: Any,
+    intrinsics: CameraIntrinsics,
+    T_world_camera: np.ndarray | None,
+    color_topic: str = "color",
+    depth_topic: str = "depth",
+) -> Frame:
+    """A Frame from rospy Image messages (same conversion as the bag reader)."""
+    stamp = color_msg.header.stamp
+    frame_id = f"{stamp.secs}.{stamp.nsecs:09d}"
+    color = image_to_rgb(
+        color_msg.encoding,
+        color_msg.height,
+        color_msg.width,
+        color_msg.step,
+        color_msg.data,
+        source=f"{color_topic}@{frame_id}",
+    )
+    depth_m = image_to_depth_m(
+        depth_msg.encoding,
+        depth_msg.height,
+        depth_msg.width,
+        depth_msg.step,
+        depth_msg.data,
+        bool(depth_msg.is_bigendian),
+        source=f"{depth_topic}@{frame_id}",
+    )
+    if depth_m.shape != color.shape[:2]:
+        raise InputError(
+            f"{depth_topic}@{frame_id}",
+            f"depth is {depth_m.shape[1]}x{depth_m.shape[0]} but color is "
+            f"{color.shape[1]}x{color.shape[0]} (is the depth aligned to color?)",
+        )
+    if intrinsics.shape != color.shape[:2]:
+        raise InputError(
+            f"{color_topic}@{frame_id}",
+            f"image is {color.shape[1]}x{color.shape[0]} but camera_info says "
+            f"{intrinsics.width_px}x{intrinsics.height_px}",
+        )
+    return Frame(
+        color=color,
+        depth_m=depth_m,
+        intrinsics=intrinsics,
+        T_world_camera=T_world_camera,
+        timestamp_s=stamp.to_sec(),
+        frame_id=frame_id,
+        meta={"source": "ros", "camera_frame": color_msg.header.frame_id},
+    )
+
+
+class LatestSlot:
+    """A one-slot buffer: ``put`` replaces an unconsumed item (counted as dropped)."""
+
+    def __init__(self) -> None:
+        self._cond = threading.Condition()
+        self._item: Any = None
+        self._closed = False
+        self.dropped = 0
+
+    def put(self, item: Any) -> None:
+        with self._cond:
+            if self._item is not None:
+                self.dropped += 1
+            self._item = item
+            self._cond.notify()
+
+    def take(self, timeout_s: float = 0.5) -> Any:
+        """The newest item, or None after ``timeout_s`` or when closed."""
+        with self._cond:
+            if self._item is None and not self._closed:
+                self._cond.wait(timeout_s)
+            item, self._item = self._item, None
+            return item
+
+    def close(self) -> None:
+        with self._cond:
+            self._closed = True
+            self._cond.notify_all()
+
+
+class FallguardNode:
+    """The running node: subscriptions, the worker thread, and the publishers."""
+
+    def __init__(self, rospy: Any, params: NodeParams, pipeline: Any) -> None:
+        import message_filters
+        import tf2_ros
+        from sensor_msgs.msg import CameraInfo, Image
+        from std_msgs.msg import String
+        from visualization_msgs.msg import MarkerArray
+
+        self.rospy = rospy
+        self.params = params
+        self.pipeline = pipeline
+        db = Path(params.db_path) if params.db_path else _default_db_path()
+        tracking = HazardMapConfig.from_dict({**params.tracking, "db_path": str(db)}, "~tracking")
+        self.hazard_map = HazardMap(tracking)
+        self.processed_frames = 0
+        self.bad_frames = 0
+        self._last_warn: dict[str, float] = {}
+        self._info: Any = None
+        self._info_lock = threading.Lock()
+        self._slot = LatestSlot()
+
+        self.tf_buffer = tf2_ros.Buffer(cache_time=rospy.Duration(30.0))
+        self.tf_listener = tf2_ros.TransformListener(self.tf_buffer)
+        self.pub_hazards = rospy.Publisher("~hazards", String, queue_size=5)
+        self.pub_markers = rospy.Publisher("~markers", MarkerArray, queue_size=2, latch=True)
+        self.pub_alarms = rospy.Publisher("~alarms", String, queue_size=20)
+
+        # Images are large: a big receive buffer so rospy does not fall behind on one.
+        buff = 2**26
+        self.sub_info = rospy.Subscriber(params.info_topic, CameraInfo, self._on_info, queue_size=1)
+        self.sub_color = message_filters.Subscriber(
+            params.color_topic, Image, queue_size=1, buff_size=buff
+        )
+        self.sub_depth = message_filters.Subscriber(
+            params.depth_topic, Image, queue_size=1, buff_size=buff
+        )
+        self.sync = message_filters.ApproximateTimeSynchronizer(
+            [self.sub_color, self.sub_depth], params.sync_queue_size, params.sync_slop_s
+        )
+        self.sync.registerCallback(self._on_pair)
+        self._stop = threading.Event()
+        self.worker = threading.Thread(target=self._run, name="fallguard-worker", daemon=True)
+        self.worker.start()
+        rospy.on_shutdown(self.shutdown)
+        rospy.loginfo(
+            "fallguard: color %s, depth %s, info %s, world frame %s, %d live hazards",
+            params.color_topic,
+            params.depth_topic,
+            params.info_topic,
+            params.world_frame,
+            len(self.hazard_map.tracks),
+        )
+
+    @property
+    def dropped_frames(self) -> int:
+        return self._slot.dropped
+
+    # -- callbacks (rospy threads): keep them tiny ---------------------------------------
+
+    def _on_info(self, msg: Any) -> None:
+        with self._info_lock:
+            self._info = msg
+
+    def _on_pair(self, color_msg: Any, depth_msg: Any) -> None:
+        self._slot.put((color_msg, depth_msg))
+
+    # -- the worker ----------------------------------------------------------------------
+
+    def _warn(self, key: str, text: str) -> None:
+        now = time.monotonic()
+        if now - self._last_warn.get(key, -1e9) >= self.params.warn_throttle_s:
+            self._last_warn[key] = now
+            self.rospy.logwarn("fallguard: %s", text)
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            pair = self._slot.take()
+            if pair is None:
+                continue
+            try:
+                self.process(*pair)
+            except InputError as exc:
+                self.bad_frames += 1
+                self._warn(exc.problem.split(" ")[0], f"skipping bad frame: {exc}")
+            except Exception as exc:  # a pipeline bug must not stop the robot
+                self.bad_frames += 1
+                self._warn(type(exc).__name__, f"frame failed: {type(exc).__name__}: {exc}")
+
+    def _intrinsics(self) -> CameraIntrinsics:
+        with self._info_lock:
+            info = self._info
+        if info is None:
+            raise InputError(self.params.info_topic, "no camera_info received yet")
+        return intrinsics_from_camera_info(
+            info.K, info.width, info.height, info.D, source=self.params.info_topic
+        )
+
+    def _pose(self, camera_frame: str, stamp: Any) -> np.ndarray | None:
+        import tf2_ros
+
+        try:
+            ts = self.tf_buffer.lookup_transform(
+                self.params.world_frame,
+                camera_frame,
+                stamp,
+                self.rospy.Duration(self.params.tf_timeout_s),
+            )
+        except (
+            tf2_ros.LookupException,
+            tf2_ros.ConnectivityException,
+            tf2_ros.ExtrapolationException,
+            tf2_ros.TransformException,
+        ) as exc:
+            self._warn("tf", f"no pose for {camera_frame} in {self.params.world_frame}: {exc}")
+            return None
+        t, q = ts.transform.translation, ts.transform.rotation
+        return transform_matrix([t.x, t.y, t.z], [q.x, q.y, q.z, q.w])
+
+    def process(self, color_msg: Any, depth_msg: Any) -> dict[str, Any]:
+        """Run one synchronized pair through the pipeline and publish; returns the payload."""
+        from std_msgs.msg import String
+
+        started = time.perf_counter()
+        camera_frame = self.params.camera_frame or color_msg.header.frame_id
+        intrinsics = self._intrinsics()
+        T_world_camera = self._pose(camera_frame, color_msg.header.stamp)
+        frame = frame_from_messages(
+            color_msg,
+            depth_msg,
+            intrinsics,
+            T_world_camera,
+            self.params.color_topic,
+            self.params.depth_topic,
+        )
+        result = self.pipeline.process(frame)
+        update = self.hazard_map.update(result.hazards, frame, result.floor)
+        self.processed_frames += 1
+        payload = result.to_json()
+        payload["tracking"] = {
+            "world_frame": self.params.world_frame,
+            "pose_known": T_world_camera is not None,
+            "track_ids": update.track_ids,
+            "events": [e.to_json() for e in update.events],
+            "tracks": [t.to_json() for t in self.hazard_map.tracks],
+        }
+        payload["node"] = {
+            "processed_frames": self.processed_frames,
+            "dropped_frames": self.dropped_frames,
+            "bad_frames": self.bad_frames,
+            "latency_ms": round((time.perf_counter() - started) * 1000.0, 1),
+        }
+        self.pub_hazards.publish(String(data=json.dumps(payload)))
+        self.pub_markers.publish(self.markers(self.hazard_map.tracks, color_msg.header.stamp))
+        if update.alarms:
+            alarm = {
+                "stamp": color_msg.header.stamp.to_sec(),
+                "frame_id": frame.frame_id,
+                "world_frame": self.params.world_frame,
+                "alarms": [e.to_json() for e in update.alarms],
+            }
+            self.pub_alarms.publish(String(data=json.dumps(alarm)))
+            for e in update.alarms:
+                self.rospy.logwarn(
+                    "fallguard ALARM: %s %s #%d (%s) at %s",
+                    e.severity.value,
+                    e.label,
+                    e.track_id,
+                    e.kind,
+                    e.position_world,
+                )
+        return payload
+
+    def markers(self, tracks: list[TrackedHazard], stamp: Any) -> Any:
+        """A MarkerArray: DELETEALL, then a sphere and a text label per live track."""
+        from geometry_msgs.msg import Point, Quaternion, Vector3
+        from std_msgs.msg import ColorRGBA
+        from visualization_msgs.msg import Marker, MarkerArray
+
+        out = MarkerArray()
+        clear = Marker()
+        clear.header.frame_id = self.params.world_frame
+        clear.header.stamp = stamp
+        clear.action = Marker.DELETEALL
+        out.markers.append(clear)
+        for t in tracks:
+            r, g, b = SEVERITY_RGB[t.severity]
+            alpha = CONFIRMED_ALPHA if t.confirmed else TENTATIVE_ALPHA
+            x, y, z = t.position_world
+            for kind in ("body", "label"):
+                m = Marker()
+                m.header.frame_id = self.params.world_frame
+                m.header.stamp = stamp
+                m.ns = f"fallguard/{kind}"
+                m.id = t.track_id
+                m.action = Marker.ADD
+                m.pose.orientation = Quaternion(0.0, 0.0, 0.0, 1.0)
+                m.color = ColorRGBA(r, g, b, alpha)
+                if kind == "body":
+                    m.type = Marker.SPHERE
+                    m.pose.position = Point(x, y, z)
+                    m.scale = Vector3(0.25, 0.25, 0.25)
+                else:
+                    m.type = Marker.TEXT_VIEW_FACING
+                    m.pose.position = Point(x, y, z + 0.35)
+                    m.scale = Vector3(0.0, 0.0, 0.15)  # text height
+                    state = "" if t.confirmed else "?"
+                    m.text = f"#{t.track_id} {t.label} ({t.severity.value}){state}"
+                out.markers.append(m)
+        return out
+
+    def shutdown(self) -> None:
+        self._stop.set()
+        self._slot.close()
+        if self.worker.is_alive() and threading.current_thread() is not self.worker:
+            self.worker.join(timeout=5.0)
+        if self.hazard_map.store is not None:
+            self.hazard_map.store.close()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``python -m fallguard.ros.node`` (and ``ros/scripts/fallguard_node``)."""
+    rospy = import_rospy()
+    rospy.init_node("fallguard", argv=argv)
+    params = NodeParams.from_ros(rospy)
+    try:
+        pipeline = build_pipeline(params)
+    except InputError as exc:
+        rospy.logfatal("fallguard: %s", exc)
+        return 2
+    FallguardNode(rospy, params, pipeline)
+    rospy.spin()
+    return 0
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.exit(main())

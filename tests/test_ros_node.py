@@ -1,0 +1,410 @@
+"""The ROS 1 node against a real roscore, started from its launch file.
+
+A roscore runs on a free port; ``roslaunch fallguard fallguard.launch`` starts the node;
+this process publishes simulated frames of the paper scene (fallguard.sim) with the TF
+chain map -> odom -> base_footprint -> head_link -> camera optical frame, and checks the
+published hazards JSON, RViz markers and alarms. Skips only when ROS 1 is not installed
+(``tools/install_system_deps.sh``, run by ``make test``, installs it as root).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import socket
+import sqlite3
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from fallguard.geometry import head_camera_pose
+from fallguard.io.ros_image import camera_info_fields, depth_to_image, rgb_to_image
+from fallguard.io.tf_tree import transform_matrix
+from fallguard.ros.env import RosUnavailableError, import_rospy
+
+pytestmark = pytest.mark.ros
+
+REPO = Path(__file__).resolve().parents[1]
+COLOR, DEPTH, INFO = (
+    "/camera/color/image_raw",
+    "/camera/aligned_depth_to_color/image_raw",
+    "/camera/color/camera_info",
+)
+CAMERA_FRAME = "camera_color_optical_frame"
+# The robot's head: 1.1 m up, pitched 40 deg down; the optical frame turns x-forward into
+# z-forward (REP-103). Composed, this is the simulator's head_camera_pose(1.1, 40).
+T_BASE_HEAD = transform_matrix(
+    [0.0, 0.0, 1.1], Rotation.from_euler("y", 40, degrees=True).as_quat()
+)
+T_HEAD_OPTICAL = transform_matrix([0.0, 0.0, 0.0], [-0.5, 0.5, -0.5, 0.5])
+T_MAP_ODOM = transform_matrix([0.3, -0.2, 0.0], Rotation.from_euler("z", 8, degrees=True).as_quat())
+BOOK_XY = (1.05, -0.22)  # the paper scene's book: a high-risk hazard on the floor
+STARTUP_TIMEOUT_S = 90.0
+FRAME_TIMEOUT_S = 30.0
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _stop(proc: subprocess.Popen, timeout_s: float = 15.0) -> None:
+    """SIGINT the process group (what roslaunch/roscore expect), then SIGKILL."""
+    if proc.poll() is not None:
+        return
+    os.killpg(proc.pid, signal.SIGINT)
+    try:
+        proc.wait(timeout_s)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(5)
+
+
+@pytest.fixture(scope="module")
+def rospy():
+    if shutil.which("roscore") is None or shutil.which("roslaunch") is None:
+        pytest.skip(
+            "ROS 1 is not installed (roscore/roslaunch missing); run "
+            "`sudo bash tools/install_system_deps.sh`"
+        )
+    try:
+        return import_rospy()
+    except RosUnavailableError as exc:
+        pytest.skip(str(exc))
+
+
+@pytest.fixture(scope="module")
+def ros_env(rospy, tmp_path_factory):
+    """A real roscore on a free port; the environment to talk to it."""
+    home = tmp_path_factory.mktemp("ros_home")
+    port = _free_port()
+    env = {
+        "ROS_MASTER_URI": f"http://127.0.0.1:{port}",
+        "ROS_IP": "127.0.0.1",
+        "ROS_HOME": str(home),
+        "ROS_LOG_DIR": str(home / "log"),
+    }
+    saved = {k: os.environ.get(k) for k in env}
+    os.environ.update(env)
+    log = (home / "roscore.log").open("w")
+    core = subprocess.Popen(
+        ["roscore", "-p", str(port)],
+        env=os.environ.copy(),
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+    )
+    import rosgraph
+
+    master = rosgraph.Master("/fallguard_test_probe", master_uri=env["ROS_MASTER_URI"])
+    deadline = time.monotonic() + 30.0
+    while True:
+        try:
+            master.getPid()
+            master.lookupService("/rosout/get_loggers")  # rosout is up too
+            break
+        except Exception:
+            if core.poll() is not None or time.monotonic() > deadline:
+                _stop(core)
+                pytest.fail(f"roscore did not start: {(home / 'roscore.log').read_text()[-2000:]}")
+            time.sleep(0.2)
+    rospy.init_node("fallguard_test", anonymous=True, disable_signals=True)
+    yield env | {"home": str(home)}
+    rospy.signal_shutdown("tests done")
+    _stop(core)
+    log.close()
+    for k, v in saved.items():
+        if v is None:
+            os.environ.pop(k, None)
+        else:
+            os.environ[k] = v
+
+
+class Recorder:
+    """Collects the node's outputs."""
+
+    def __init__(self, rospy):
+        from std_msgs.msg import String
+        from visualization_msgs.msg import MarkerArray
+
+        self.lock = threading.Lock()
+        self.hazards: list[dict] = []
+        self.alarms: list[dict] = []
+        self.markers: list = []
+        self.subs = [
+            rospy.Subscriber("/fallguard/hazards", String, self._on(self.hazards, json.loads)),
+            rospy.Subscriber("/fallguard/alarms", String, self._on(self.alarms, json.loads)),
+            rospy.Subscriber("/fallguard/markers", MarkerArray, self._on(self.markers, None)),
+        ]
+
+    def _on(self, into, parse):
+        def cb(msg):
+            with self.lock:
+                into.append(parse(msg.data) if parse else msg)
+
+        return cb
+
+    def wait_for_frame(self, stamp_s: float, timeout_s: float = FRAME_TIMEOUT_S) -> dict | None:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            with self.lock:
+                for doc in self.hazards:
+                    if abs(doc["timestamp_s"] - stamp_s) < 1e-4:
+                        return doc
+            time.sleep(0.05)
+        return None
+
+
+class Robot:
+    """Publishes camera images, camera_info and TF like a robot's drivers."""
+
+    def __init__(self, rospy):
+        import tf2_ros
+        from sensor_msgs.msg import CameraInfo, Image
+
+        self.rospy = rospy
+        self.pub_color = rospy.Publisher(COLOR, Image, queue_size=30)
+        self.pub_depth = rospy.Publisher(DEPTH, Image, queue_size=30)
+        self.pub_info = rospy.Publisher(INFO, CameraInfo, queue_size=30)
+        self.static = tf2_ros.StaticTransformBroadcaster()
+        self.tf = tf2_ros.TransformBroadcaster()
+        now = rospy.Time.now()
+        self.static.sendTransform(
+            [
+                self._ts(now, "map", "odom", T_MAP_ODOM),
+                self._ts(now, "base_footprint", "head_link", T_BASE_HEAD),
+                self._ts(now, "head_link", CAMERA_FRAME, T_HEAD_OPTICAL),
+            ]
+        )
+
+    def _ts(self, stamp, parent, child, T):
+        from geometry_msgs.msg import TransformStamped
+
+        ts = TransformStamped()
+        ts.header.stamp, ts.header.frame_id, ts.child_frame_id = stamp, parent, child
+        q = Rotation.from_matrix(T[:3, :3]).as_quat()
+        ts.transform.translation.x, ts.transform.translation.y, ts.transform.translation.z = T[
+            :3, 3
+        ]
+        (
+            ts.transform.rotation.x,
+            ts.transform.rotation.y,
+            ts.transform.rotation.z,
+            ts.transform.rotation.w,
+        ) = q
+        return ts
+
+    def _image(self, stamp, fields):
+        from sensor_msgs.msg import Image
+
+        msg = Image()
+        msg.header.stamp, msg.header.frame_id = stamp, CAMERA_FRAME
+        msg.height, msg.width, msg.encoding = fields.height, fields.width, fields.encoding
+        msg.is_bigendian, msg.step, msg.data = (
+            fields.is_bigendian,
+            fields.step,
+            fields.data.tobytes(),
+        )
+        return msg
+
+    def publish(self, frame, *, color_encoding="bgr8", depth_encoding="16UC1", corrupt=None):
+        """Publish TF for the frame's pose, then its images; returns the stamp (s)."""
+        from sensor_msgs.msg import CameraInfo
+
+        stamp = self.rospy.Time.now()
+        T_odom_base = (
+            np.linalg.inv(T_MAP_ODOM)
+            @ frame.T_world_camera
+            @ np.linalg.inv(T_BASE_HEAD @ T_HEAD_OPTICAL)
+        )
+        for dt in (-0.02, 0.0):  # two samples: the lookup at the stamp needs no extrapolation
+            t = stamp + self.rospy.Duration(dt)
+            self.tf.sendTransform(self._ts(t, "odom", "base_footprint", T_odom_base))
+        color = self._image(stamp, rgb_to_image(frame.color, color_encoding))
+        depth = self._image(stamp, depth_to_image(frame.depth_m, depth_encoding))
+        if corrupt == "encoding":
+            color.encoding = "yuv422"
+        elif corrupt == "size":
+            depth.data = depth.data[: len(depth.data) // 2]
+        f = camera_info_fields(frame.intrinsics)
+        info = CameraInfo()
+        info.header = color.header
+        info.height, info.width, info.distortion_model = (
+            f["height"],
+            f["width"],
+            f["distortion_model"],
+        )
+        info.D, info.K, info.R, info.P = (list(f[k]) for k in ("D", "K", "R", "P"))
+        time.sleep(0.05)  # TF first, as a robot's TF runs ahead of its camera
+        self.pub_info.publish(info)
+        self.pub_color.publish(color)
+        self.pub_depth.publish(depth)
+        return stamp.to_sec()
+
+
+@pytest.fixture(scope="module")
+def sim_frames():
+    from fallguard.sim import paper_scene, render
+
+    frames = [render(paper_scene(camera_x_m=0.05 * i), seed=i)[0] for i in range(3)]
+    T_base_camera = T_BASE_HEAD @ T_HEAD_OPTICAL
+    np.testing.assert_allclose(T_base_camera, head_camera_pose(1.1, 40.0), atol=1e-12)
+    return frames
+
+
+@pytest.fixture(scope="module")
+def node(ros_env, rospy, tmp_path_factory):
+    """The node, started by roslaunch from ros/launch/fallguard.launch."""
+    work = tmp_path_factory.mktemp("node")
+    db = work / "hazards.db"
+    env = os.environ.copy()
+    env["ROS_PACKAGE_PATH"] = str(REPO / "ros") + os.pathsep + env.get("ROS_PACKAGE_PATH", "")
+    env["FALLGUARD_PYTHON"] = sys.executable  # the environment under test
+    log_path = work / "roslaunch.log"
+    log = log_path.open("w")
+    proc = subprocess.Popen(
+        [
+            "roslaunch",
+            "fallguard",
+            "fallguard.launch",
+            f"db_path:={db}",
+            "confirm_after_frames:=2",
+            "clear_after_empty_views:=3",
+            f"camera_frame:={CAMERA_FRAME}",
+        ],
+        env=env,
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+    )
+    recorder = Recorder(rospy)
+    robot = Robot(rospy)
+    deadline = time.monotonic() + STARTUP_TIMEOUT_S
+    while (
+        robot.pub_color.get_num_connections() == 0
+        or robot.pub_depth.get_num_connections() == 0
+        or recorder.subs[0].get_num_connections() == 0
+    ):
+        if proc.poll() is not None or time.monotonic() > deadline:
+            _stop(proc)
+            pytest.fail(f"the node did not come up: {log_path.read_text()[-3000:]}")
+        time.sleep(0.2)
+    time.sleep(0.5)
+    yield {"proc": proc, "recorder": recorder, "robot": robot, "db": db, "log": log_path}
+    _stop(proc)
+    log.close()
+
+
+def test_node_publishes_hazards_markers_and_alarms(node, sim_frames):
+    robot, rec = node["robot"], node["recorder"]
+    docs = []
+    for i in range(4):
+        stamp = robot.publish(sim_frames[i % len(sim_frames)])
+        doc = rec.wait_for_frame(stamp)
+        assert doc is not None, f"no hazards for frame {i}: {node['log'].read_text()[-3000:]}"
+        docs.append(doc)
+    for doc in docs:
+        assert doc["schema"] == "fallguard.detections"
+        assert doc["tracking"]["pose_known"] and doc["tracking"]["world_frame"] == "map"
+        assert doc["floor"]["found"] and doc["floor"]["camera_height_m"] == pytest.approx(
+            1.1, abs=0.05
+        )
+        assert len(doc["tracking"]["track_ids"]) == len(doc["hazards"]) > 0
+    # The book is found in every frame, at its place in the map, always as the same track.
+    book_ids = []
+    for doc in docs:
+        near = [
+            (h, tid)
+            for h, tid in zip(doc["hazards"], doc["tracking"]["track_ids"], strict=True)
+            if np.hypot(h["position_world"][0] - BOOK_XY[0], h["position_world"][1] - BOOK_XY[1])
+            < 0.2
+        ]
+        assert near, [h["position_world"] for h in doc["hazards"]]
+        assert near[0][0]["severity"] == "high"
+        book_ids.append(near[0][1])
+    assert len(set(book_ids)) == 1
+    book_id = book_ids[0]
+
+    # Alarms: confirmed after 2 frames, high or critical only, each hazard once.
+    deadline = time.monotonic() + 5
+    while not rec.alarms and time.monotonic() < deadline:
+        time.sleep(0.05)
+    with rec.lock:
+        alarms = [a for msg in rec.alarms for a in msg["alarms"]]
+    assert any(a["track_id"] == book_id and a["kind"] == "confirmed" for a in alarms), alarms
+    assert all(a["severity"] in ("high", "critical") for a in alarms)
+    confirmed_alarms = [a["track_id"] for a in alarms if a["kind"] == "confirmed"]
+    assert len(confirmed_alarms) == len(set(confirmed_alarms))
+    assert rec.alarms[0]["world_frame"] == "map"
+    assert abs(rec.alarms[0]["stamp"] - docs[1]["timestamp_s"]) < 1e-4  # the 2nd frame confirms
+
+    # Markers: a sphere and a label per live hazard, in the map frame, coloured by severity.
+    with rec.lock:
+        markers = rec.markers[-1].markers
+    assert markers[0].action == 3  # DELETEALL first: cleared hazards disappear
+    spheres = {m.id: m for m in markers if m.type == 2}  # SPHERE
+    texts = {m.id: m for m in markers if m.type == 9}  # TEXT_VIEW_FACING
+    live = docs[-1]["tracking"]["tracks"]
+    assert set(spheres) == set(texts) == {t["track_id"] for t in live}
+    book = spheres[book_id]
+    assert book.header.frame_id == "map"
+    assert np.hypot(book.pose.position.x - BOOK_XY[0], book.pose.position.y - BOOK_XY[1]) < 0.2
+    assert (book.color.r, book.color.g, book.color.b) == pytest.approx((1.0, 0.35, 0.0))
+    assert book.color.a == pytest.approx(0.9)  # confirmed
+    assert texts[book_id].text.startswith(f"#{book_id} ") and "(high)" in texts[book_id].text
+    moderate = [t["track_id"] for t in live if t["severity"] == "moderate"]
+    assert moderate and all(spheres[i].color.g == pytest.approx(0.8) for i in moderate)
+
+    # The history is in the node's SQLite file, readable while the node runs (WAL).
+    db = sqlite3.connect(node["db"])
+    rows = db.execute("SELECT kind, track_id FROM events WHERE track_id = ?", (book_id,)).fetchall()
+    db.close()
+    assert [k for k, _ in rows][:2] == ["appeared", "confirmed"]
+
+
+def test_node_survives_bad_messages(node, sim_frames):
+    robot, rec = node["robot"], node["recorder"]
+    good = robot.publish(sim_frames[0])
+    before = rec.wait_for_frame(good)
+    assert before is not None
+    bad_stamps = [robot.publish(sim_frames[1], corrupt="encoding")]
+    time.sleep(1.5)
+    bad_stamps.append(robot.publish(sim_frames[1], corrupt="size"))
+    time.sleep(1.5)
+    bad_stamps.append(robot.publish(sim_frames[1], depth_encoding="32FC1", color_encoding="rgb8"))
+    after = rec.wait_for_frame(bad_stamps[-1])
+    assert after is not None, node["log"].read_text()[-3000:]
+    assert all(rec.wait_for_frame(s, timeout_s=0.1) is None for s in bad_stamps[:2])
+    assert after["node"]["bad_frames"] - before["node"]["bad_frames"] == 2
+    assert after["hazards"]  # the 32FC1 / rgb8 frame is read as well as bgr8 / 16UC1
+    assert node["proc"].poll() is None
+    log = node["log"].read_text()
+    assert "unsupported color encoding 'yuv422'" in log
+    assert "data has" in log  # the truncated depth image
+
+
+def test_node_keeps_up_by_dropping_old_frames(node, sim_frames):
+    robot, rec = node["robot"], node["recorder"]
+    with rec.lock:
+        n_before = len(rec.hazards)
+    stamps = []
+    for i in range(12):  # 12 frames at ~15 Hz: faster than the pipeline runs
+        stamps.append(robot.publish(sim_frames[i % len(sim_frames)]))
+        time.sleep(0.02)
+    last = rec.wait_for_frame(stamps[-1])
+    assert last is not None, "the newest frame must be processed"
+    time.sleep(1.0)
+    with rec.lock:
+        processed = [d["timestamp_s"] for d in rec.hazards[n_before:]]
+    assert len(processed) < len(stamps)
+    assert processed == sorted(processed)  # never an older frame after a newer one
+    assert last["node"]["dropped_frames"] > 0

@@ -42,6 +42,8 @@ from fallguard.errors import InputError
 from fallguard.hazards.semantic_map import SemanticMap, map_from_boxes
 from fallguard.hazards.types import Severity
 
+DESCRIPTION = "hazard recall/precision and localization error on simulated or labeled frames"
+
 MATCH_OVERLAP = 0.5
 DEPTH_MASK_IOU = 0.3
 DISTANCE_BINS_M = ((0.5, 1.0), (1.0, 2.0), (2.0, 3.0), (3.0, 4.5))

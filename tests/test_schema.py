@@ -1,0 +1,179 @@
+"""The fallguard.detections JSON: fields, round trip, bad documents."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from fallguard.depth.types import FloorPlane
+from fallguard.errors import InputError
+from fallguard.hazards.types import Hazard, Severity
+from fallguard.output.schema import SCHEMA_ID, detections_to_json, parse_detections
+
+REQUIRED = {
+    "id",
+    "label",
+    "category",
+    "severity",
+    "reason",
+    "sources",
+    "score",
+    "bbox",
+    "position_camera",
+    "position_world",
+    "height_above_floor_m",
+    "size_m",
+}
+
+
+def _hazards() -> tuple[list[Hazard], list[Hazard]]:
+    cat = Hazard(
+        1,
+        "cat",
+        "animal",
+        Severity.MODERATE,
+        "animal on the floor: it moves",
+        ("rgb", "depth"),
+        0.61,
+        (125.0, 135.0, 266.0, 231.0),
+        (-0.4, 0.31, 1.55),
+        (1.32, 0.38, 0.2),
+        0.0,
+        (0.45, 0.25, 0.3),
+        extra={"rule": "category", "depth_ids": [np.int64(2)]},
+    )
+    book = Hazard(
+        2,
+        "book",
+        "book/paper",
+        Severity.HIGH,
+        "book/paper object on the floor",
+        ("rgb",),
+        0.47,
+        (351.0, 268.0, 450.0, 325.0),
+        (0.2, 0.6, 1.3),
+        None,
+        None,
+        (0.3, 0.1, float("nan")),
+    )
+    cup = Hazard(
+        3,
+        "cup",
+        "bottle/cup",
+        Severity.NONE,
+        "bottom 0.72 m above the floor",
+        ("depth",),
+        0.3,
+        (10.0, 10.0, 40.0, 50.0),
+        (0.0, 0.0, 2.0),
+        (2.0, 0.0, 0.75),
+        0.72,
+        (0.08, 0.08, 0.1),
+    )
+    return [cat, book], [cup]
+
+
+def _floor() -> FloorPlane:
+    return FloorPlane(True, np.array([0.0, -0.77, -0.64]), 1.1, 0.4, 1.1, 40.0, reason="ransac")
+
+
+def test_document_fields_and_json_serializable() -> None:
+    hazards, ruled_out = _hazards()
+    doc = detections_to_json("f1", 12.5, _floor(), hazards, ruled_out, ["no map"], {"total": 41.2})
+    text = json.dumps(doc, allow_nan=False)  # strict JSON: NaN became null
+    doc = json.loads(text)
+    assert doc["schema"] == SCHEMA_ID and doc["version"].startswith("1.")
+    assert doc["frame_id"] == "f1" and doc["timestamp_s"] == 12.5
+    assert doc["floor"]["found"] and doc["floor"]["offset_camera_m"] == 1.1
+    assert all(REQUIRED <= set(h) for h in doc["hazards"] + doc["ruled_out"])
+    cat = doc["hazards"][0]
+    assert cat["sources"] == ["rgb", "depth"] and cat["severity"] == "moderate"
+    assert cat["bbox"] == [125.0, 135.0, 266.0, 231.0]
+    assert cat["details"]["depth_ids"] == [2]
+    book = doc["hazards"][1]
+    assert book["position_world"] is None and book["size_m"][2] is None
+    assert doc["ruled_out"][0]["reason"].startswith("bottom 0.72")
+    assert doc["warnings"] == ["no map"]
+
+
+def test_round_trip() -> None:
+    hazards, ruled_out = _hazards()
+    doc = json.loads(json.dumps(detections_to_json("f", 0.0, _floor(), hazards, ruled_out, [])))
+    back = parse_detections(doc)
+    assert [h.label for h in back["hazards"]] == ["cat", "book"]
+    for a, b in zip(hazards + ruled_out, back["hazards"] + back["ruled_out"], strict=True):
+        assert (a.id, a.label, a.category, a.severity, a.reason, a.sources) == (
+            b.id,
+            b.label,
+            b.category,
+            b.severity,
+            b.reason,
+            b.sources,
+        )
+        assert b.bbox_px == pytest.approx(a.bbox_px)
+        assert (a.position_world is None) == (b.position_world is None)
+        if a.position_world:
+            assert b.position_world == pytest.approx(a.position_world)
+        if a.size_m:
+            assert all(
+                (math.isnan(x) and math.isnan(y)) or x == pytest.approx(y)
+                for x, y in zip(a.size_m, b.size_m, strict=True)
+            )
+    assert back["floor"].found and back["floor"].normal_camera == pytest.approx([0, -0.77, -0.64])
+
+
+def test_no_floor_round_trip() -> None:
+    doc = detections_to_json("f", 0.0, FloorPlane.none("all depth invalid"), [], [], [])
+    assert doc["floor"] == {
+        "found": False,
+        "normal_camera": None,
+        "offset_camera_m": None,
+        "inlier_ratio": 0.0,
+        "camera_height_m": None,
+        "camera_pitch_deg": None,
+        "reason": "all depth invalid",
+    }
+    assert not parse_detections(json.loads(json.dumps(doc)))["floor"].found
+
+
+@pytest.mark.parametrize(
+    ("doc", "problem"),
+    [
+        ({"schema": "other"}, "not a fallguard.detections document"),
+        ({"schema": SCHEMA_ID, "version": "2.0"}, "unsupported version"),
+        (
+            {
+                "schema": SCHEMA_ID,
+                "version": "1.0",
+                "floor": {"found": False},
+                "hazards": [{"id": 1}],
+            },
+            "bad hazard entry",
+        ),
+    ],
+)
+def test_bad_documents(doc: dict, problem: str) -> None:
+    with pytest.raises(InputError, match=problem):
+        parse_detections(doc)
+
+
+def test_documents_validate_against_the_json_schema() -> None:
+    jsonschema = pytest.importorskip("jsonschema")
+    from pathlib import Path
+
+    schema = json.loads(
+        (
+            Path(__file__).resolve().parents[1] / "docs" / "fallguard.detections.schema.json"
+        ).read_text()
+    )
+    hazards, ruled_out = _hazards()
+    doc = json.loads(
+        json.dumps(detections_to_json("f", 0.0, _floor(), hazards, ruled_out, ["w"], {"t": 1.0}))
+    )
+    jsonschema.validate(doc, schema)
+    doc["hazards"][0]["severity"] = "deadly"
+    with pytest.raises(jsonschema.ValidationError):
+        jsonschema.validate(doc, schema)

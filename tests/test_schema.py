@@ -88,7 +88,7 @@ def test_document_fields_and_json_serializable() -> None:
     assert doc["schema"] == SCHEMA_ID and doc["version"].startswith("1.")
     assert doc["frame_id"] == "f1" and doc["timestamp_s"] == 12.5
     assert doc["floor"]["found"] and doc["floor"]["offset_camera_m"] == 1.1
-    assert all(REQUIRED <= set(h) for h in doc["hazards"] + doc["ruled_out"])
+    assert all(set(h) >= REQUIRED for h in doc["hazards"] + doc["ruled_out"])
     cat = doc["hazards"][0]
     assert cat["sources"] == ["rgb", "depth"] and cat["severity"] == "moderate"
     assert cat["bbox"] == [125.0, 135.0, 266.0, 231.0]

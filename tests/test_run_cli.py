@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import sqlite3
 
+import cv2
 import numpy as np
 import pytest
 
@@ -78,7 +79,12 @@ def test_run_bag_writes_jsonl_history_and_summary(sim_bag, tmp_path, capsys):
     assert "6 of 6 frames processed" in printed and "confirmed hazards" in printed
 
     # A second run on the same database continues the history: no new 'appeared'.
-    assert main(["run", str(path), "--out", str(out), "--quiet", "--max-frames", "2"]) == 0
+    assert (
+        main(["run", str(path), "--out", str(out), "--quiet", "--max-frames", "2", "--images"]) == 0
+    )
+    images = sorted((out / "images").glob("*.jpg"))
+    assert [p.stem for p in images] == [d["frame_id"] for d in lines[:2]]
+    assert cv2.imread(str(images[0])).shape == (480, 640, 3)
     lines2 = [json.loads(s) for s in (out / "detections.jsonl").read_text().splitlines()]
     old_ids = set(by_track)
     new_ids = {t for d in lines2 for t in d["tracking"]["track_ids"] if t is not None}
@@ -90,3 +96,29 @@ def test_run_rejects_bag_options_for_other_sources(tmp_path, capsys):
     (tmp_path / "x_color.png").write_bytes(b"")
     assert main(["run", str(tmp_path), "--out", str(tmp_path / "o"), "--color-topic", "/c"]) == 2
     assert "only for ROS bags" in capsys.readouterr().err
+
+
+def test_run_frame_folder(tmp_path, capsys):
+    """A PNG frame folder (with pose files) goes through the same command."""
+    from fallguard.sim import write_frame
+
+    folder = tmp_path / "frames"
+    for i in range(3):
+        frame, _ = render(paper_scene(camera_x_m=0.05 * i), seed=10 + i)
+        write_frame(folder, f"f{i:03d}", frame)
+    out = tmp_path / "out"
+    assert (
+        main(["run", str(folder), "--out", str(out), "--quiet", "--db", str(tmp_path / "h.db")])
+        == 0
+    )
+    lines = [json.loads(s) for s in (out / "detections.jsonl").read_text().splitlines()]
+    assert [d["frame_id"] for d in lines] == ["f000", "f001", "f002"]
+    assert all(d["tracking"]["pose_known"] for d in lines)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["source"]["kind"] == "frame_folder" and summary["database"].endswith("h.db")
+    # Confirmed after 3 frames (the default N): the book, a high-risk hazard.
+    assert any(
+        t["category"] == "book/paper" and t["severity"] == "high"
+        for t in summary["tracked_hazards"]
+    )
+    assert not (out / "hazards.db").exists()

@@ -86,7 +86,6 @@ def open_run_source(args: argparse.Namespace) -> Any:
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from fallguard.errors import InputError
     from fallguard.pipeline import Pipeline
     from fallguard.runconfig import load_run_config
     from fallguard.tracking import HazardMap, HazardStore
@@ -95,12 +94,9 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     pipeline_config, tracking_config = load_run_config(args.config)
-    annotate = None
     if args.images:
-        try:
-            from fallguard.output.annotate import annotate_frame as annotate
-        except ImportError as exc:
-            raise InputError("--images", f"annotated images are not available ({exc})") from None
+        from fallguard.output.annotate import write_annotated
+
         (out / "images").mkdir(exist_ok=True)
     source = open_run_source(args)
     db_path = Path(args.db or tracking_config.db_path or out / "hazards.db")
@@ -138,8 +134,8 @@ def run(args: argparse.Namespace) -> int:
                 "events": [e.to_json() for e in update.events],
             }
             jsonl.write(json.dumps(doc) + "\n")
-            if annotate is not None:
-                _write_image(annotate, frame, result, out / "images" / f"{frame.frame_id}.jpg")
+            if args.images:
+                write_annotated(str(out / "images" / f"{frame.frame_id}.jpg"), frame.color, result)
             severities.update(h.severity.value for h in result.hazards)
             frames_with_hazards += bool(result.hazards)
             processed += 1
@@ -173,13 +169,6 @@ def run(args: argparse.Namespace) -> int:
     store.close()
     _print_summary(summary)
     return 0 if processed or not total else 1
-
-
-def _write_image(annotate: Any, frame: Any, result: Any, path: Path) -> None:
-    import cv2
-
-    image_rgb = annotate(frame, result)
-    cv2.imwrite(str(path), image_rgb[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, 90])
 
 
 def _print_summary(s: dict[str, Any]) -> None:

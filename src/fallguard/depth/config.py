@@ -113,8 +113,8 @@ class DepthConfig:
     min_depth_m: float = 0.3
     max_depth_m: float = 5.0
 
-    ransac_sample_stride_px: int = 8
-    ransac_hypotheses: int = 256
+    ransac_sample_stride_px: int = 12
+    ransac_hypotheses: int = 128
     ransac_seed: int = 0
     floor_inlier_k_sigma: float = 3.0
     floor_inlier_min_m: float = 0.004
@@ -138,7 +138,7 @@ class DepthConfig:
     max_incidence_deg: float = 78.0
     crease_step_px: int = 2
     concave_crease_deg: float = 12.0
-    crease_k_sigma: float = 3.5
+    crease_k_sigma: float = 4.0
     min_object_points: int = 150
     min_object_size_m: float = 0.03
     min_object_height_m: float = 0.025

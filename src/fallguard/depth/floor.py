@@ -27,6 +27,8 @@ _LOCAL_RADIUS_CELLS = 10
 # Smallest triangle (m^2) still used as a hypothesis: collinear triplets give no plane.
 _MIN_TRIANGLE_AREA_M2 = 1e-5
 _MIN_SAMPLE_POINTS = 30
+# Refinement uses every n-th valid grid point: plenty for a plane, a fraction of the cost.
+_REFINE_STEP = 3
 
 
 def valid_depth(depth_m: np.ndarray, config: DepthConfig) -> np.ndarray:
@@ -189,8 +191,9 @@ def fit_floor_organized(
     best = int(np.argmax(scores))
     normal, offset = normals[best], float(offsets[best])
 
-    # Refine on the dense grid, weighting each point by its inverse noise variance.
-    dense = points_camera_m[valid]
+    # Refine on every other grid point, weighting each by its inverse noise variance.
+    dense_all = points_camera_m[valid]
+    dense = dense_all[::_REFINE_STEP]
     zd = dense[:, 2]
     sig = config.sigma_z_m(zd)
     thr_d = (config.floor_inlier_k_sigma * sig + config.floor_inlier_min_m).astype(np.float32)
@@ -206,7 +209,8 @@ def fit_floor_organized(
         return FloorPlane.none("the best plane left the plausible floor range when refined"), None
 
     heights = np.full(valid.shape, np.nan, dtype=np.float32)
-    heights[valid] = dense @ normal.astype(np.float32) + np.float32(offset)
+    heights[valid] = dense_all @ normal.astype(np.float32) + np.float32(offset)
+    zd = dense_all[:, 2]
     ray_n = ray_dot_normal(intrinsics_grid, normal)[valid]
     margin = floor_margin_m(zd, ray_n, config)
     inl_dense = np.abs(heights[valid]) <= margin

@@ -43,12 +43,17 @@ def block_mean_depth(
     hh, ww = h // s, w // s
     v = valid[: hh * s, : ww * s]
     d = depth_m[: hh * s, : ww * s]
-    z = np.where(v, d, 0.0).astype(np.float32).reshape(hh, s, ww, s)
-    zs = z.sum(axis=(1, 3))
-    cnt = v.reshape(hh, s, ww, s).sum(axis=(1, 3))
-    big = np.float32(1e9)
-    zmin = np.where(v, d, big).astype(np.float32).reshape(hh, s, ww, s).min(axis=(1, 3))
-    zmax = z.max(axis=(1, 3))
+    z = np.where(v, d, np.float32(0.0)).astype(np.float32, copy=False)
+    zb = np.where(v, d, np.float32(1e9)).astype(np.float32, copy=False)
+    # Strided slices instead of reshaped reductions: contiguous adds are much faster.
+    parts = [(i, j) for i in range(s) for j in range(s)]
+    zs = sum(z[i::s, j::s] for i, j in parts)
+    cnt = sum(v[i::s, j::s].astype(np.float32) for i, j in parts)
+    zmin = zb[0::s, 0::s].copy()
+    zmax = z[0::s, 0::s].copy()
+    for i, j in parts[1:]:
+        np.minimum(zmin, zb[i::s, j::s], out=zmin)
+        np.maximum(zmax, z[i::s, j::s], out=zmax)
     with np.errstate(invalid="ignore", divide="ignore"):
         out = zs / cnt
     step = zmin * np.float32(s * np.tan(np.radians(config.max_incidence_deg)) / fx_px)

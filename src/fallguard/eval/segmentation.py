@@ -29,6 +29,7 @@ import numpy as np
 
 from fallguard.errors import InputError
 
+DESCRIPTION = "object segmentation per ground-truth segment (mOSD labels), P/R/F1 at IoU 0.5"
 GT_SUPPORT_MAX_LABEL = 9
 GT_OBJECT_MIN_LABEL = 20
 IOU_MIN = 0.5

@@ -1,0 +1,121 @@
+"""Depth path timing on 640x480 frames (real mOSD and pcl_floor, simulated) against the
+Open3D baseline (segment_plane + cluster_dbscan) in the same run.
+
+    fallguard bench depth [--data ../shared/data] [--frames 10] [--no-open3d]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fallguard.bench._timing import measurement, report
+
+DESCRIPTION = "depth path (floor + objects) vs the Open3D baseline, ms per 640x480 frame"
+TARGET_MS = 20.0
+TARGET_RATIO = 20.0
+DEFAULT_DATA = Path(__file__).resolve().parents[3].parent / "shared" / "data"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--data", type=Path, default=DEFAULT_DATA, help="the shared data folder")
+    parser.add_argument("--frames", type=int, default=10, help="mOSD frames to time")
+    parser.add_argument("--no-open3d", action="store_true", help="skip the Open3D baseline")
+
+
+def _frames(data: Path, n_mosd: int) -> list[tuple[str, Any]]:
+    from fallguard.io.sources import open_source
+
+    out: list[tuple[str, Any]] = []
+    mosd = data / "mosd"
+    if mosd.is_dir():
+        src = open_source(mosd)
+        step = max(1, len(src.records) // max(1, n_mosd))
+        out += [("mosd", src.load_record(r)) for r in src.records[::step][:n_mosd]]
+    floor = data / "pcl_floor"
+    if floor.is_dir():
+        from fallguard.frame import CameraIntrinsics
+
+        cam = CameraIntrinsics(525.0, 525.0, 320.0, 240.0, 640, 480)
+        src = open_source(floor, camera=cam)
+        out += [("pcl_floor", src.load_record(r)) for r in src.records if r.depth_path]
+    try:
+        from fallguard.sim import render
+        from fallguard.sim.scenes import paper_scene, random_scene
+
+        out.append(("sim", render(paper_scene(), seed=0)[0]))
+        out += [("sim", render(random_scene(s, 8), seed=s)[0]) for s in range(2)]
+    except ImportError:
+        pass
+    return out
+
+
+def _time_each(fn, frames, repeats: int, warmup: int) -> list[float]:
+    for _ in range(warmup):
+        fn(frames[0])
+    samples = []
+    for _ in range(repeats):
+        for f in frames:
+            t0 = time.perf_counter()
+            fn(f)
+            samples.append((time.perf_counter() - t0) * 1e3)
+    return samples
+
+
+def _row(what: str, samples: list[float], target_ms: float | None = None) -> dict[str, Any]:
+    a = np.asarray(samples)
+    timing = {
+        "median_ms": float(np.median(a)),
+        "min_ms": float(a.min()),
+        "max_ms": float(a.max()),
+        "n": len(a),
+    }
+    return measurement(what, timing, target_ms)
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    import cv2
+
+    from fallguard.depth.obstacles import detect_obstacles
+
+    cv2.setNumThreads(getattr(args, "threads", 2))
+    frames = _frames(Path(getattr(args, "data", DEFAULT_DATA)), getattr(args, "frames", 10))
+    if not frames:
+        return report("depth", [{"what": "depth path", "skipped": "no frames found"}])
+    repeats = max(1, min(getattr(args, "repeats", 5), 5))
+    warmup = max(1, getattr(args, "warmup", 1))
+    results = []
+    ours: dict[str, list[float]] = {}
+    for kind in sorted({k for k, _ in frames}):
+        fs = [f for k, f in frames if k == kind]
+        ours[kind] = _time_each(lambda f: detect_obstacles(f), fs, repeats, warmup)
+        results.append(
+            _row(f"fallguard depth path, {kind} ({len(fs)} frames)", ours[kind], TARGET_MS)
+        )
+    all_ours = [t for v in ours.values() for t in v]
+    results.append(_row("fallguard depth path, all frames", all_ours, TARGET_MS))
+    extra: dict[str, Any] = {}
+    if not getattr(args, "no_open3d", False):
+        try:
+            from fallguard.depth.baseline_open3d import Open3DBaseline
+
+            base = Open3DBaseline()
+            o3d_all = []
+            for kind in sorted({k for k, _ in frames}):
+                fs = [f for k, f in frames if k == kind]
+                s = _time_each(base.segment, fs, 1, 1)
+                o3d_all += s
+                results.append(_row(f"Open3D plane + DBSCAN, {kind} ({len(fs)} frames)", s))
+            results.append(_row("Open3D plane + DBSCAN, all frames", o3d_all))
+            ratio = float(np.median(o3d_all) / np.median(all_ours))
+            extra["speedup_vs_open3d"] = round(ratio, 1)
+            extra["speedup_target"] = (
+                f">= {TARGET_RATIO:g}x: {'ok' if ratio >= TARGET_RATIO else 'MISSED'}"
+            )
+        except Exception as exc:  # the optional extra is missing
+            results.append({"what": "Open3D baseline", "skipped": str(exc)})
+    return report("depth", results, **extra)

@@ -13,6 +13,7 @@ import importlib
 EVALUATIONS: dict[str, str] = {
     "segmentation": "fallguard.eval.segmentation",
     "depth-sim": "fallguard.eval.depth_sim",
+    "hazards": "fallguard.eval.hazards",
 }
 
 

@@ -1,7 +1,7 @@
 """Vectorized ray intersections with analytic shapes.
 
-Rays are ``origin + t * dirs`` with one ``origin`` (3,) and ``dirs`` (N, 3) in the
-world frame. The renderer's directions have a unit optical-z component, so ``t`` is
+Rays are ``origin + t * dirs`` with ``origin`` (3,) shared by all rays (camera rays) or
+(N, 3) one per ray (shadow rays), and ``dirs`` (N, 3), in the world frame. The renderer's directions have a unit optical-z component, so ``t`` is
 the depth along the optical axis. Every function returns ``t`` (N,) float64 with
 ``inf`` where the ray misses (or the hit is behind the origin).
 """
@@ -12,6 +12,11 @@ import numpy as np
 
 #: Hits nearer than this (metres along the ray) are ignored: the camera sits outside shapes.
 T_MIN = 1e-6
+
+
+def _rowdot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Dot products along the last axis, broadcasting (3,) against (N, 3)."""
+    return np.sum(a * b, axis=-1)
 
 
 def _first_positive(t_a: np.ndarray, t_b: np.ndarray) -> np.ndarray:
@@ -25,7 +30,7 @@ def plane(origin: np.ndarray, dirs: np.ndarray, normal: np.ndarray, offset_m: fl
     """Plane ``normal . p + offset_m = 0``."""
     denom = dirs @ normal
     with np.errstate(divide="ignore", invalid="ignore"):
-        t = -(float(normal @ origin) + offset_m) / denom
+        t = -(origin @ normal + offset_m) / denom
     return np.where(np.isfinite(t) & (t > T_MIN), t, np.inf)
 
 
@@ -58,8 +63,8 @@ def box_interval(origin_l: np.ndarray, dirs_l: np.ndarray, half_m: np.ndarray):
 def unit_sphere_interval(origin_l: np.ndarray, dirs_l: np.ndarray):
     """(t_enter, t_exit) of rays through the unit sphere (enter > exit: miss)."""
     a = np.einsum("ij,ij->i", dirs_l, dirs_l)
-    b = dirs_l @ origin_l
-    c = float(origin_l @ origin_l) - 1.0
+    b = _rowdot(dirs_l, origin_l)
+    c = _rowdot(origin_l, origin_l) - 1.0
     disc = b * b - a * c
     ok = disc >= 0
     sq = np.sqrt(np.where(ok, disc, 0.0))
@@ -78,8 +83,8 @@ def interval_hit(t_in: np.ndarray, t_out: np.ndarray) -> np.ndarray:
 def unit_sphere(origin_l: np.ndarray, dirs_l: np.ndarray) -> np.ndarray:
     """Unit sphere at the origin of the local frame (dirs need not be unit)."""
     a = np.einsum("ij,ij->i", dirs_l, dirs_l)
-    b = dirs_l @ origin_l
-    c = float(origin_l @ origin_l) - 1.0
+    b = _rowdot(dirs_l, origin_l)
+    c = _rowdot(origin_l, origin_l) - 1.0
     disc = b * b - a * c
     ok = disc >= 0
     sq = np.sqrt(np.where(ok, disc, 0.0))
@@ -106,12 +111,12 @@ def cylinder(
     a_hat = axis / length
     w = origin - p0
     d_ax = dirs @ a_hat
-    w_ax = float(w @ a_hat)
+    w_ax = w @ a_hat
     d_perp = dirs - d_ax[:, None] * a_hat
-    w_perp = w - w_ax * a_hat
+    w_perp = w - np.asarray(w_ax)[..., None] * a_hat
     A = np.einsum("ij,ij->i", d_perp, d_perp)
-    B = d_perp @ w_perp
-    C = float(w_perp @ w_perp) - radius_m**2
+    B = _rowdot(d_perp, w_perp)
+    C = _rowdot(w_perp, w_perp) - radius_m**2
     disc = B * B - A * C
     ok = (disc >= 0) & (A > 1e-18)
     sq = np.sqrt(np.where(ok, disc, 0.0))

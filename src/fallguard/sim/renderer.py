@@ -334,6 +334,67 @@ def _floor_plane_camera(scene: Scene, T_camera_world: np.ndarray):
     return None, float("nan")
 
 
+#: Shadow rays start this far (m) off the surface so a surface never shadows itself.
+_SHADOW_BIAS_M = 1e-4
+#: Object kinds that cast shadows (floor and walls only receive them).
+_CASTER_KINDS = ("object", "furniture")
+
+
+def _cast_shadows(
+    scene: Scene,
+    points_world: np.ndarray,
+    normals_world: np.ndarray,
+    ids: np.ndarray,
+    to_light: np.ndarray,
+    T_camera_world: np.ndarray,
+) -> np.ndarray:
+    """(H, W) bool: pixels whose surface another object or furniture shades from the light.
+
+    A caster can only shade points in the volume its bounding box sweeps along the light
+    down to the floor; only the pixels in that volume's screen window and light-space box
+    get a shadow ray.
+    """
+    h, w = ids.shape
+    shadow = np.zeros((h, w), dtype=bool)
+    helper = np.array([1.0, 0.0, 0.0]) if abs(to_light[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    e1 = np.cross(to_light, helper)
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(to_light, e1)
+    for idx, obj in enumerate(scene.objects, start=1):
+        if obj.kind not in _CASTER_KINDS or obj.bounds_world() is None:
+            continue
+        corners = obj.sample_points_world()
+        if to_light[2] > 1e-6:  # where the corners' shadows land on the floor
+            floor_pts = corners - (corners[:, 2] / to_light[2])[:, None] * to_light
+            swept = np.concatenate([corners, floor_pts])
+        else:
+            swept = corners
+        rect = _screen_rect(
+            (swept.min(axis=0), swept.max(axis=0)), T_camera_world, scene.intrinsics
+        )
+        if rect is None:
+            continue
+        y0, y1, x0, x1 = rect
+        p = points_world[y0:y1, x0:x1]
+        n = normals_world[y0:y1, x0:x1]
+        a, b, s = corners @ e1, corners @ e2, corners @ to_light
+        pa, pb = p @ e1, p @ e2
+        cand = (ids[y0:y1, x0:x1] > 0) & (ids[y0:y1, x0:x1] != idx) & ~shadow[y0:y1, x0:x1]
+        cand &= (pa >= a.min()) & (pa <= a.max()) & (pb >= b.min()) & (pb <= b.max())
+        cand &= (p @ to_light < s.max()) & (n @ to_light > 0)
+        if not cand.any():
+            continue
+        o = p[cand] + _SHADOW_BIAS_M * n[cand]
+        rays = np.broadcast_to(to_light, o.shape)
+        blocked = np.zeros(len(o), dtype=bool)
+        for _, intersect in obj.parts():
+            blocked |= intersect(o, rays) < np.inf
+        sub = shadow[y0:y1, x0:x1]
+        hit_rows, hit_cols = np.nonzero(cand)
+        sub[hit_rows[blocked], hit_cols[blocked]] = True
+    return shadow
+
+
 #: The default sensor: a Kinect-class structured-light camera.
 DEFAULT_NOISE = NoiseModel()
 
@@ -400,15 +461,10 @@ def render(
             d_view[closer] = t[closer]
             ids[y0:y1, x0:x1][closer] = idx
 
-    # Pass 2: shading and ground truth of the winning pixels of each object.
-    background = np.asarray(scene.background_rgb, dtype=np.float32)
-    color = np.broadcast_to(background, (h, w, 3)).copy()
-    albedo_luma = np.zeros((h, w), dtype=np.float32)
-    cos_inc = np.ones((h, w), dtype=np.float32)
+    # Pass 2: surfaces of the winning pixels of each object.
     light = np.asarray(scene.light.direction_world, dtype=np.float64)
     to_light = -light / np.linalg.norm(light)
-    visible_sum: dict[int, np.ndarray] = {}
-    counts: dict[int, int] = {}
+    hits: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, object]] = {}
     bboxes: dict[int, tuple[int, int, int, int]] = {}
     for idx, obj in enumerate(scene.objects, start=1):
         rect = rects.get(idx)
@@ -416,38 +472,9 @@ def render(
             continue
         y0, y1, x0, x1 = rect
         m = ids[y0:y1, x0:x1] == idx
-        n_vis = int(m.sum())
-        if n_vis == 0:
-            continue
-        d = dirs[y0:y1, x0:x1][m]
-        t = depth[y0:y1, x0:x1][m]
-        points = origin + t[:, None] * d
-        surf = obj.surface(points, d)
-        tex = obj.texture
-        if isinstance(tex, Photo):
-            # Camera-facing projection: the photo spans the silhouette's pixel box.
-            sy0, sy1, sx0, sx1 = silhouettes[idx]
-            img = tex.resized(sx1 - sx0, sy1 - sy0)
-            vv, uu = np.nonzero(m)
-            albedo = sample_bilinear(
-                img,
-                (uu + x0 - sx0).astype(np.float64),
-                (vv + y0 - sy0).astype(np.float64),
-                wrap=False,
-            )
-        else:
-            albedo = tex.sample(surf.uv, surf.face, surf.face_size_m)
-        lambert = np.clip(surf.normal @ to_light, 0.0, None)
-        shade = scene.light.ambient + scene.light.diffuse * lambert
-        s = float(tex.shading)
-        rgb = albedo * (1.0 - s + s * shade)[:, None].astype(np.float32)
-        color[y0:y1, x0:x1][m] = rgb
-        albedo_luma[y0:y1, x0:x1][m] = albedo @ np.array([0.299, 0.587, 0.114], dtype=np.float32)
-        dn = np.linalg.norm(d, axis=1)
-        cos_inc[y0:y1, x0:x1][m] = np.abs(np.einsum("ij,ij->i", surf.normal, d)) / dn
-        visible_sum[idx] = points.sum(axis=0)
-        counts[idx] = n_vis
         rows = np.flatnonzero(m.any(axis=1))
+        if len(rows) == 0:
+            continue
         cols = np.flatnonzero(m.any(axis=0))
         bboxes[idx] = (
             x0 + int(cols[0]),
@@ -455,6 +482,53 @@ def render(
             x0 + int(cols[-1]) + 1,
             y0 + int(rows[-1]) + 1,
         )
+        d = dirs[y0:y1, x0:x1][m]
+        points = origin + depth[y0:y1, x0:x1][m][:, None] * d
+        hits[idx] = (m, d, points, obj.surface(points, d))
+
+    # Cast shadows of objects and furniture (shadow rays towards the light).
+    points_buf = np.zeros((h, w, 3))
+    normals_buf = np.zeros((h, w, 3))
+    for idx, (m, _, points, surf) in hits.items():
+        y0, y1, x0, x1 = rects[idx]
+        points_buf[y0:y1, x0:x1][m] = points
+        normals_buf[y0:y1, x0:x1][m] = surf.normal
+    shadowed = _cast_shadows(scene, points_buf, normals_buf, ids, to_light, T_cw)
+
+    # Shading and the per-pixel buffers the noise model needs.
+    background = np.asarray(scene.background_rgb, dtype=np.float32)
+    color = np.broadcast_to(background, (h, w, 3)).copy()
+    albedo_luma = np.zeros((h, w), dtype=np.float32)
+    cos_inc = np.ones((h, w), dtype=np.float32)
+    luma_weights = np.array([0.299, 0.587, 0.114], dtype=np.float32)
+    visible_sum: dict[int, np.ndarray] = {}
+    counts: dict[int, int] = {}
+    for idx, (m, d, points, surf) in hits.items():
+        obj = scene.objects[idx - 1]
+        y0, y1, x0, x1 = rects[idx]
+        tex = obj.texture
+        if isinstance(tex, Photo):
+            # Camera-facing projection: the photo spans the silhouette's pixel box.
+            sy0, sy1, sx0, sx1 = silhouettes[idx]
+            img = tex.resized(sx1 - sx0, sy1 - sy0)
+            vv, uu = np.nonzero(m)
+            albedo = sample_bilinear(
+                img, (uu + x0 - sx0).astype(np.float64), (vv + y0 - sy0).astype(np.float64), False
+            )
+        else:
+            albedo = tex.sample(surf.uv, surf.face, surf.face_size_m)
+        lambert = np.clip(surf.normal @ to_light, 0.0, None)
+        in_shadow = shadowed[y0:y1, x0:x1][m]
+        lambert = np.where(in_shadow, lambert * (1.0 - scene.light.shadow_strength), lambert)
+        shade = scene.light.ambient + scene.light.diffuse * lambert
+        s = float(tex.shading)
+        rgb = albedo * (1.0 - s + s * shade)[:, None].astype(np.float32)
+        color[y0:y1, x0:x1][m] = rgb
+        albedo_luma[y0:y1, x0:x1][m] = albedo @ luma_weights
+        dn = np.linalg.norm(d, axis=1)
+        cos_inc[y0:y1, x0:x1][m] = np.abs(np.einsum("ij,ij->i", surf.normal, d)) / dn
+        visible_sum[idx] = points.sum(axis=0)
+        counts[idx] = len(points)
 
     color8 = np.clip(np.rint(color * 255.0), 0, 255).astype(np.uint8)
     if noise is None:

@@ -41,7 +41,7 @@ CATEGORIES = (
 )
 KINDS = ("floor", "wall", "furniture", "object")
 
-#: An intersector: (origin (3,), dirs (N, 3)) -> t (N,), inf on a miss.
+#: An intersector: (origin (3,) or (N, 3), dirs (N, 3)) -> t (N,), inf on a miss.
 Intersector = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 
@@ -209,7 +209,7 @@ class Box(Primitive):
 
     def intersect(self, origin, dirs):
         c, half, R = self._local()
-        return raycast.box_local(R.T @ (origin - c), dirs @ R, half)
+        return raycast.box_local((origin - c) @ R, dirs @ R, half)
 
     def surface(self, points, dirs):
         c, half, R = self._local()
@@ -327,7 +327,7 @@ class Ellipsoid(Primitive):
 
     def intersect(self, origin, dirs):
         c, r, R = self._local()
-        return raycast.unit_sphere((R.T @ (origin - c)) / r, (dirs @ R) / r)
+        return raycast.unit_sphere(((origin - c) @ R) / r, (dirs @ R) / r)
 
     def surface(self, points, dirs):
         c, r, R = self._local()
@@ -374,7 +374,7 @@ class RoundedBox(Box):
 
     def intersect(self, origin, dirs):
         c, half, R = self._local()
-        o_l, d_l = R.T @ (origin - c), dirs @ R
+        o_l, d_l = (origin - c) @ R, dirs @ R
         b_in, b_out = raycast.box_interval(o_l, d_l, half)
         radii = half * self._k()
         e_in, e_out = raycast.unit_sphere_interval(o_l / radii, d_l / radii)
@@ -619,11 +619,15 @@ def _ball_intersector(c: np.ndarray, r: float) -> Intersector:
 
 @dataclass
 class Light:
-    """A directional light plus ambient term (albedo x (ambient + diffuse max(0, n.l)))."""
+    """A directional light plus ambient term:
+    albedo x (ambient + diffuse max(0, n.l) (1 - shadow_strength [in shadow])).
+    Objects and furniture cast shadows; floor and walls do not."""
 
     direction_world: tuple[float, float, float] = (0.3, 0.2, -1.0)  # direction light travels
     ambient: float = 0.45
     diffuse: float = 0.65
+    #: Fraction of the direct light that objects and furniture block in their cast shadows.
+    shadow_strength: float = 0.6
 
 
 def default_intrinsics() -> CameraIntrinsics:

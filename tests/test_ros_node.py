@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import signal
 import socket
@@ -261,47 +262,58 @@ def sim_frames():
     return frames
 
 
-@pytest.fixture(scope="module")
-def node(ros_env, rospy, tmp_path_factory):
-    """The node, started by roslaunch from ros/launch/fallguard.launch."""
-    work = tmp_path_factory.mktemp("node")
-    db = work / "hazards.db"
+def _launch(work: Path, name: str, *args: str) -> tuple[subprocess.Popen, Path, object]:
+    """``roslaunch fallguard fallguard.launch ARGS`` with the package and interpreter under test."""
     env = os.environ.copy()
     env["ROS_PACKAGE_PATH"] = str(REPO / "ros") + os.pathsep + env.get("ROS_PACKAGE_PATH", "")
     env["FALLGUARD_PYTHON"] = sys.executable  # the environment under test
-    log_path = work / "roslaunch.log"
+    log_path = work / f"{name}.log"
     log = log_path.open("w")
     proc = subprocess.Popen(
-        [
-            "roslaunch",
-            "fallguard",
-            "fallguard.launch",
-            f"db_path:={db}",
-            "confirm_after_frames:=2",
-            "clear_after_empty_views:=3",
-            f"camera_frame:={CAMERA_FRAME}",
-        ],
+        ["roslaunch", "fallguard", "fallguard.launch", f"camera_frame:={CAMERA_FRAME}", *args],
         env=env,
         stdout=log,
         stderr=subprocess.STDOUT,
         start_new_session=True,
     )
-    recorder = Recorder(rospy)
-    robot = Robot(rospy)
+    return proc, log_path, log
+
+
+def _wait_connected(proc, log_path, *endpoints) -> None:
     deadline = time.monotonic() + STARTUP_TIMEOUT_S
-    while (
-        robot.pub_color.get_num_connections() == 0
-        or robot.pub_depth.get_num_connections() == 0
-        or recorder.subs[0].get_num_connections() == 0
-    ):
+    while any(e.get_num_connections() == 0 for e in endpoints):
         if proc.poll() is not None or time.monotonic() > deadline:
             _stop(proc)
             pytest.fail(f"the node did not come up: {log_path.read_text()[-3000:]}")
         time.sleep(0.2)
     time.sleep(0.5)
-    yield {"proc": proc, "recorder": recorder, "robot": robot, "db": db, "log": log_path}
-    _stop(proc)
-    log.close()
+
+
+NODE_ARGS = ("confirm_after_frames:=2", "clear_after_empty_views:=3")
+
+
+@pytest.fixture(scope="module")
+def node(ros_env, rospy, tmp_path_factory):
+    """The node, started by roslaunch from ros/launch/fallguard.launch."""
+    work = tmp_path_factory.mktemp("node")
+    db = work / "hazards.db"
+    proc, log_path, log = _launch(work, "roslaunch", f"db_path:={db}", *NODE_ARGS)
+    recorder = Recorder(rospy)
+    robot = Robot(rospy)
+    _wait_connected(proc, log_path, robot.pub_color, robot.pub_depth, recorder.subs[0])
+    state = {
+        "proc": proc,
+        "recorder": recorder,
+        "robot": robot,
+        "db": db,
+        "log": log_path,
+        "work": work,
+        "logs": [log],
+    }
+    yield state
+    _stop(state["proc"])
+    for f in state["logs"]:
+        f.close()
 
 
 def test_node_publishes_hazards_markers_and_alarms(node, sim_frames):
@@ -369,6 +381,7 @@ def test_node_publishes_hazards_markers_and_alarms(node, sim_frames):
     rows = db.execute("SELECT kind, track_id FROM events WHERE track_id = ?", (book_id,)).fetchall()
     db.close()
     assert [k for k, _ in rows][:2] == ["appeared", "confirmed"]
+    node["book_id"] = book_id
 
 
 def test_node_survives_bad_messages(node, sim_frames):
@@ -408,3 +421,66 @@ def test_node_keeps_up_by_dropping_old_frames(node, sim_frames):
     assert len(processed) < len(stamps)
     assert processed == sorted(processed)  # never an older frame after a newer one
     assert last["node"]["dropped_frames"] > 0
+
+
+def test_node_without_camera_info_warns_and_goes_on(node, sim_frames, rospy):
+    from std_msgs.msg import String
+
+    work = node["work"]
+    proc, log_path, log = _launch(
+        work,
+        "noinfo",
+        "node_name:=fallguard_noinfo",
+        "info_topic:=/camera/none/camera_info",
+        f"db_path:={work / 'noinfo.db'}",
+    )
+    got = []
+    sub = rospy.Subscriber("/fallguard_noinfo/hazards", String, lambda m: got.append(m.data))
+    try:
+        robot = node["robot"]
+        _wait_connected(proc, log_path, sub)
+        deadline = time.monotonic() + STARTUP_TIMEOUT_S
+        while "no camera_info received yet" not in log_path.read_text():
+            assert time.monotonic() < deadline, log_path.read_text()[-3000:]
+            robot.publish(sim_frames[0])
+            time.sleep(0.5)
+        robot.publish(sim_frames[0])
+        time.sleep(1.0)
+        assert proc.poll() is None and got == []
+    finally:
+        sub.unregister()
+        _stop(proc)
+        log.close()
+
+
+def test_node_restart_reloads_live_hazards(node, sim_frames, rospy):
+    """Stop the node and start it again on the same database: same ids, no repeated alarm."""
+    book_id = node.get("book_id")
+    assert book_id is not None, "needs test_node_publishes_hazards_markers_and_alarms"
+    rec, robot = node["recorder"], node["robot"]
+    _stop(node["proc"])
+    with rec.lock:
+        n_alarms = len(rec.alarms)
+    proc, log_path, log = _launch(node["work"], "restart", f"db_path:={node['db']}", *NODE_ARGS)
+    node["proc"] = proc
+    node["logs"].append(log)
+    _wait_connected(proc, log_path, robot.pub_color, robot.pub_depth, rec.subs[0])
+    assert re.search(r"world frame map, [1-9][0-9]* live hazards", log_path.read_text())
+    doc = rec.wait_for_frame(robot.publish(sim_frames[0]))
+    assert doc is not None, log_path.read_text()[-3000:]
+    live_before = {t["track_id"] for t in doc["tracking"]["tracks"]}
+    assert book_id in live_before
+    ids = doc["tracking"]["track_ids"]
+    books = [
+        tid
+        for h, tid in zip(doc["hazards"], ids, strict=True)
+        if np.hypot(h["position_world"][0] - BOOK_XY[0], h["position_world"][1] - BOOK_XY[1]) < 0.2
+    ]
+    assert books == [book_id]
+    assert not any(
+        e["kind"] == "appeared" and e["track_id"] == book_id for e in doc["tracking"]["events"]
+    )
+    time.sleep(0.5)
+    with rec.lock:
+        new_alarms = [a for m in rec.alarms[n_alarms:] for a in m["alarms"]]
+    assert all(a["track_id"] != book_id for a in new_alarms)  # already alarmed before

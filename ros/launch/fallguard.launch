@@ -25,8 +25,10 @@
   <arg name="confirm_after_frames" default="3"/>
   <arg name="clear_after_empty_views" default="5"/>
   <arg name="output" default="screen"/>
+  <!-- Node name: its outputs are ~hazards, ~markers, ~alarms under it. -->
+  <arg name="node_name" default="fallguard"/>
 
-  <node pkg="fallguard" type="fallguard_node" name="fallguard" output="$(arg output)" required="false">
+  <node pkg="fallguard" type="fallguard_node" name="$(arg node_name)" output="$(arg output)" required="false">
     <param name="color_topic" value="$(arg color_topic)"/>
     <param name="depth_topic" value="$(arg depth_topic)"/>
     <param name="info_topic" value="$(arg info_topic)"/>

@@ -1,8 +1,9 @@
 """Vectorized ray intersections with analytic shapes.
 
 Rays are ``origin + t * dirs`` with ``origin`` (3,) shared by all rays (camera rays) or
-(N, 3) one per ray (shadow rays), and ``dirs`` (N, 3), in the world frame. The renderer's directions have a unit optical-z component, so ``t`` is
-the depth along the optical axis. Every function returns ``t`` (N,) float64 with
+(N, 3) one per ray (shadow rays), and ``dirs`` (N, 3), in the world frame. The
+renderer's camera rays have a unit optical-z component, so ``t`` is the depth along
+the optical axis. Every function returns ``t`` (N,) float64 with
 ``inf`` where the ray misses (or the hit is behind the origin).
 """
 

@@ -78,6 +78,9 @@ class PipelineConfig:
         CPU threads per model forward pass.
     footprint_points : int
         Points per depth object (subsampled) kept as its world footprint for the map rule.
+    parallel_paths : bool
+        Run the detector in a worker thread while the depth path runs (onnxruntime and
+        most numpy work release the GIL, so the two paths overlap on two cores).
     """
 
     detector: str = "nanodet"
@@ -96,6 +99,7 @@ class PipelineConfig:
     map_file: str | None = None
     threads: int = 2
     footprint_points: int = 400
+    parallel_paths: bool = True
 
     @classmethod
     def from_file(cls, path: str | Path) -> PipelineConfig:
@@ -207,6 +211,7 @@ class Pipeline:
         from fallguard.models.detector import load_detector
 
         self.config = cfg = config or PipelineConfig()
+        self._pool = None  # the RGB path's worker thread, made on first use
         self.rules = RulesConfig.from_file(cfg.rules_file)
         self.semantic_map: SemanticMap | None = load_map(cfg.map_file) if cfg.map_file else None
         self.detector = load_detector(
@@ -247,6 +252,10 @@ class Pipeline:
             warnings.append("no depth image: RGB path only")
         depth_frame = frame if depth is not None else None
 
+        detector_future = None
+        if cfg.parallel_paths and depth_frame is not None:
+            detector_future = self._executor().submit(self._detect, frame.color)
+
         t = time.perf_counter()
         floor: FloorPlane = FloorPlane.none("no depth")
         objects: list[DepthObject] = []
@@ -265,12 +274,14 @@ class Pipeline:
         timings["depth_path"] = _ms(t)
 
         t = time.perf_counter()
-        try:
-            detections: list[Detection2D] = self.detector.detect(frame.color)
-        except Exception as exc:
-            warnings.append(f"detector failed ({type(exc).__name__}: {exc}): depth path only")
-            detections = []
-        timings["detector"] = _ms(t)
+        if detector_future is not None:
+            detections, detector_ms, error = detector_future.result()
+            timings["detector_wait"] = _ms(t)
+        else:
+            detections, detector_ms, error = self._detect(frame.color)
+        timings["detector"] = detector_ms
+        if error:
+            warnings.append(f"detector failed ({error}): depth path only")
 
         t = time.perf_counter()
         localized = localize_detections(
@@ -310,6 +321,21 @@ class Pipeline:
             objects=fused,
             image_size_px=(frame.shape[1], frame.shape[0]),
         )
+
+    def _executor(self):
+        if self._pool is None:
+            from concurrent.futures import ThreadPoolExecutor
+
+            self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="fallguard-rgb")
+        return self._pool
+
+    def _detect(self, color: np.ndarray) -> tuple[list[Detection2D], float, str]:
+        """Detector boxes, its time in ms, and an error text ("" if none)."""
+        t = time.perf_counter()
+        try:
+            return self.detector.detect(color), _ms(t), ""
+        except Exception as exc:  # a bad frame must not stop a robot node
+            return [], _ms(t), f"{type(exc).__name__}: {exc}"
 
     def _name_objects(
         self,

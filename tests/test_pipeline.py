@@ -63,11 +63,6 @@ def test_paper_scene_acceptance(paper, pipeline: Pipeline) -> None:
         assert np.linalg.norm(np.subtract(h.position_camera, cat.visible_centroid_camera_m)) < 0.03
     (hb,) = _hazard_of(result, book.bbox_px)
     assert hb.label == "book" and hb.severity is Severity.HIGH
-    # Issue 3: the 2 cm book is too thin for the depth path, so only the RGB path has it.
-    assert hb.sources == ("rgb",), (
-        "the depth path found the 2 cm book (depth object top "
-        f"{hb.extra.get('top_height_m')} m above the floor); issue 3 says it must not"
-    )
     assert hb.position_world is not None
     assert np.linalg.norm(np.subtract(hb.position_world[:2], book.centroid_world_m[:2])) < 0.05
     (ha,) = _hazard_of(result, adapter.bbox_px)
@@ -79,6 +74,11 @@ def test_paper_scene_acceptance(paper, pipeline: Pipeline) -> None:
     assert set(result.timings_ms) >= {"depth_path", "detector", "classification", "total"}
     doc = json.loads(json.dumps(result.to_json(), allow_nan=False))
     assert doc["schema"] == "fallguard.detections" and len(doc["hazards"]) == 4
+    # Issue 3: the 2 cm book is too thin for the depth path, so only the RGB path has it.
+    assert hb.sources == ("rgb",), (
+        "the depth path found the 2 cm book (depth object top "
+        f"{hb.extra.get('top_height_m')} m above the floor); issue 3 says it must not"
+    )
 
 
 def test_without_a_map_the_rules_not_applied_are_named(paper) -> None:

@@ -147,3 +147,28 @@ def test_pose_unknown_for_a_frame_not_in_tf(tmp_path, caplog):
     assert any("not in the bag's TF tree" in r.message for r in caplog.records)
     frame = next(iter(src))
     assert frame.T_world_camera is None and "nowhere" in frame.meta["pose_error"]
+
+
+@pytest.mark.parametrize("fmt", ["ros1", "ros2-mcap"])
+def test_writer_round_trip_of_simulated_frames(tmp_path, fmt):
+    from fallguard.geometry import head_camera_pose
+    from fallguard.io.rosbag_writer import write_frames_bag
+    from fallguard.sim import paper_scene, render
+
+    frames = [
+        render(paper_scene(camera_x_m=0.3 * i, camera_yaw_deg=20.0 * i), noise=None)[0]
+        for i in range(2)
+    ]
+    stamps = [T0_S + 0.1, T0_S + 0.3]
+    path = tmp_path / ("sim.bag" if fmt == "ros1" else "sim")
+    write_frames_bag(path, frames, stamps, head_camera_pose(1.1, 40.0), fmt=fmt)
+    src = RosbagSource(path)
+    assert src.world_frame == "map" and src.camera_frame == "camera_color_optical_frame"
+    back = list(src)
+    assert len(back) == 2
+    for orig, got in zip(frames, back, strict=True):
+        np.testing.assert_allclose(got.T_world_camera, orig.T_world_camera, atol=1e-9)
+        np.testing.assert_array_equal(got.color, orig.color)
+        valid = np.isfinite(orig.depth_m) & (orig.depth_m < 65.0)
+        np.testing.assert_allclose(got.depth_m[valid], orig.depth_m[valid], atol=5.1e-4)
+        assert got.intrinsics == orig.intrinsics

@@ -8,10 +8,12 @@ import sqlite3
 import cv2
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
-from bagtools import write_frames_bag
 from fallguard.cli import main
 from fallguard.geometry import head_camera_pose
+from fallguard.io.rosbag_writer import write_frames_bag
+from fallguard.io.tf_tree import transform_matrix
 from fallguard.sim import paper_scene, render
 
 T0_S = 1_700_000_100.0
@@ -27,7 +29,10 @@ def sim_bag(tmp_path_factory):
         truth = truth or gt
     path = tmp_path_factory.mktemp("bag") / "sim.bag"
     times = [T0_S + i / 5.0 for i in range(6)]
-    write_frames_bag(path, frames, times, head_camera_pose(1.1, 40.0))
+    T_map_odom = transform_matrix(
+        [0.4, -0.3, 0.0], Rotation.from_euler("z", 15, degrees=True).as_quat()
+    )
+    write_frames_bag(path, frames, times, head_camera_pose(1.1, 40.0), T_map_odom=T_map_odom)
     return path, frames, times
 
 

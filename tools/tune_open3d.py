@@ -18,9 +18,9 @@ from fallguard.eval import segmentation as seg
 
 def main(folder: str) -> None:
     grid = {
-        "plane_distance_m": [0.005, 0.01, 0.02],
-        "cluster_eps_m": [0.01, 0.02],
-        "cluster_min_points": [10],
+        "plane_distance_m": [0.005, 0.01, 0.015, 0.02],
+        "cluster_eps_m": [0.005, 0.0075, 0.01, 0.02],
+        "cluster_min_points": [5, 10, 20],
     }
     for values in itertools.product(*grid.values()):
         params = replace(Open3DParams(), **dict(zip(grid, values, strict=True)))

@@ -102,8 +102,9 @@ class DepthConfig:
     min_object_size_m : float
         Minimum largest extent of an object.
     min_object_height_m : float
-        Minimum height of an object's top above the floor (thinner things are floor
-        texture, reflections, or too thin for depth: a 2 cm book).
+        Minimum height above the floor of an object's upper quarter (75th percentile of
+        its points, which noise barely moves); thinner things are floor texture,
+        reflections, or too thin for depth (a 2 cm book).
     max_object_size_m : float
         Maximum largest extent (bigger segments are furniture or walls).
     """
@@ -118,7 +119,7 @@ class DepthConfig:
     ransac_seed: int = 0
     floor_inlier_k_sigma: float = 3.0
     floor_inlier_min_m: float = 0.004
-    floor_refine_iterations: int = 2
+    floor_refine_iterations: int = 3
     floor_min_inlier_ratio: float = 0.08
     floor_min_area_m2: float = 0.1
     max_floor_tilt_deg: float = 75.0

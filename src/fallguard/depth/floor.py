@@ -119,13 +119,19 @@ def _refine(
     thr: np.ndarray,
     iterations: int,
 ) -> tuple[np.ndarray, float]:
-    """Weighted least-squares plane on the inliers of ``(normal, offset)``, iterated."""
+    """Weighted least-squares plane on the inliers of ``(normal, offset)``, iterated.
+
+    Weights are the inverse noise variances times Tukey's biweight of the residual, so
+    points near the inlier threshold (the foot of a wall, the edge of a box) barely pull.
+    """
     for _ in range(iterations):
-        inl = np.abs(pts @ normal.astype(np.float32) + np.float32(offset)) <= thr
+        r = np.abs(pts @ normal.astype(np.float32) + np.float32(offset))
+        inl = r <= thr
         if inl.sum() < 3:
             break
         p = pts[inl].astype(np.float64)
-        wgt = weights[inl].astype(np.float64)
+        tukey = (1.0 - (r[inl] / thr[inl]) ** 2) ** 2
+        wgt = weights[inl].astype(np.float64) * tukey
         c = (p * wgt[:, None]).sum(0) / wgt.sum()
         q = (p - c) * np.sqrt(wgt)[:, None]
         _, _, vt = np.linalg.svd(q.T @ q)

@@ -23,6 +23,9 @@ from fallguard.geometry import backproject, transform_points
 # must not set them.
 _TOP_PERCENTILE = 98.0
 _BOTTOM_PERCENTILE = 2.0
+# The minimum-height test uses a percentile that depth noise barely moves: the 98th of a
+# 2 cm book's top, at 3-4 mm noise, reads 2.7 cm; its 75th reads 2.2 cm.
+_HEIGHT_TEST_PERCENTILE = 75.0
 _HULL_MAX_POINTS = 2000
 
 
@@ -58,8 +61,10 @@ def _measure(
     )
     n = floor.normal_camera
     h = pts @ n + floor.offset_camera_m
-    top = float(np.percentile(h, _TOP_PERCENTILE))
-    bottom = float(np.percentile(h, _BOTTOM_PERCENTILE))
+    bottom, robust_top, top = (
+        float(x)
+        for x in np.percentile(h, [_BOTTOM_PERCENTILE, _HEIGHT_TEST_PERCENTILE, _TOP_PERCENTILE])
+    )
     a, b = pts @ e1, pts @ e2
     xy = np.stack([a, b], axis=1).astype(np.float32)
     # A few thousand points give the same hull within millimetres, at a fraction of the cost.
@@ -88,6 +93,7 @@ def _measure(
         n_points=len(z),
         mean_color=np.round(colors.mean(axis=0)).astype(np.uint8),
         id=obj_id,
+        extra={"robust_top_height_m": robust_top},
     )
 
 
@@ -172,7 +178,7 @@ def detect_obstacles(
         obj = _measure(frame, floor, mask, ys, xs, k, e1, e2)
         size = max(float(obj.extent_m.max()), 0.0)
         if (
-            obj.top_height_m < config.min_object_height_m
+            obj.extra["robust_top_height_m"] < config.min_object_height_m
             or size < config.min_object_size_m
             or size > config.max_object_size_m
         ):

@@ -35,6 +35,8 @@ def test_bgr8_bytes_are_in_bgr_order_and_row_padding_is_ignored():
     np.testing.assert_array_equal(image_to_rgb("bgr8", 5, 7, step, buf.tobytes()), RGB)
     rgba = np.concatenate([RGB, np.full((5, 7, 1), 9, np.uint8)], -1)
     np.testing.assert_array_equal(image_to_rgb("rgba8", 5, 7, 28, rgba.tobytes()), RGB)
+    bgra = np.concatenate([RGB[:, :, ::-1], np.full((5, 7, 1), 9, np.uint8)], -1)
+    np.testing.assert_array_equal(image_to_rgb("bgra8", 5, 7, 28, bgra.tobytes()), RGB)
 
 
 def test_depth_16uc1_mm_and_32fc1_m_and_big_endian():

@@ -18,6 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+import cv2
 import numpy as np
 
 from fallguard.errors import InputError
@@ -83,8 +84,12 @@ def image_to_rgb(
         )
     channels, order = COLOR_ENCODINGS[encoding]
     rows = _rows(source, data, height, width, step, channels)
-    pixels = rows.reshape(height, width, channels)
-    return np.ascontiguousarray(pixels[:, :, list(order)])
+    pixels = np.ascontiguousarray(rows).reshape(height, width, channels)
+    if order == (0, 1, 2):
+        return np.ascontiguousarray(pixels[:, :, :3])
+    # OpenCV reorders channels ~10x faster than numpy indexing (camera rate matters).
+    code = cv2.COLOR_BGR2RGB if channels == 3 else cv2.COLOR_BGRA2RGB
+    return cv2.cvtColor(pixels, code)
 
 
 def image_to_depth_m(

@@ -24,7 +24,9 @@ depth, each RGB-path method is run and its position compared with the mean of th
 object's exact visible surface points (what a surface measurement can reach), reported by
 method and by distance bin; also the floor-ray fallback (depth ignored) against the
 object's floor contact point, and the depth path's centroid of each matched depth object
-(mask IoU >= 0.3) against the same visible-surface mean.
+(mask IoU >= 0.3) against the same visible-surface mean. ``rgb-detector/METHOD`` rows
+are the RGB positions of the pipeline's own detector boxes (configured method) against
+the truth object each box covers.
 """
 
 from __future__ import annotations
@@ -221,6 +223,30 @@ def localization_errors(frame: Any, truth: Any, floor: Any, depth_objects: list[
     return rows
 
 
+def detector_box_errors(result: Any, truth: Any) -> list[tuple[str, str, float]]:
+    """Errors of the RGB-path positions of the pipeline's own detections (real boxes).
+
+    Each hazard or ruled-out object with an RGB position is paired with the truth object
+    its box covers best (intersection over the smaller box >= 0.5).
+    """
+    rows = []
+    objects = [i for i in truth.objects() if i.bbox_px and i.visible_centroid_camera_m is not None]
+    for h in list(result.hazards) + list(result.ruled_out):
+        pos = h.extra.get("position_camera_rgb")
+        method = h.extra.get("localization")
+        if pos is None or method is None or not objects:
+            continue
+        best = max(objects, key=lambda i: _overlap_min(h.bbox_px, i.bbox_px))
+        if _overlap_min(h.bbox_px, best.bbox_px) < MATCH_OVERLAP:
+            continue
+        b = _bin(float(np.linalg.norm(best.visible_centroid_camera_m)))
+        if b is None:
+            continue
+        err = float(np.linalg.norm(np.subtract(pos, best.visible_centroid_camera_m)))
+        rows.append((f"rgb-detector/{method}", b, err))
+    return rows
+
+
 def _summarize_errors(rows: list[tuple[str, str, float]]) -> dict[str, dict[str, Any]]:
     out: dict[str, dict[str, Any]] = {}
     for method in sorted({r[0] for r in rows}):
@@ -287,6 +313,7 @@ def evaluate(
         things = truth_things(truth, min_visible_px, max_range_m)
         s = score_hazards(frame.frame_id, result, things)
         scores.append(s)
+        loc_rows += detector_box_errors(result, truth)
         if frame.depth_m is not None:
             from fallguard.depth.obstacles import detect_obstacles
 

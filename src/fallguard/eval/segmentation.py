@@ -193,14 +193,17 @@ def evaluate(
     config_path: str | None = None,
     limit: int | None = None,
     warmup: bool = True,
+    every: int = 1,
 ) -> dict[str, Any]:
-    """Score a method on every labeled frame of a folder; returns per-frame and totals."""
+    """Score a method on the labeled frames of a folder (every ``every``-th, at most
+    ``limit``); returns per-frame scores and totals."""
     from fallguard.io.sources import open_source
 
     source = open_source(folder)
     records = [r for r in getattr(source, "records", []) if r.label_path is not None]
     if not records:
         raise InputError(folder, "no NAME_label.png beside the frames: nothing to evaluate")
+    records = records[:: max(1, every)]
     if limit:
         records = records[:limit]
     segment, info = make_segmenter(method, config_path)

@@ -1,0 +1,109 @@
+"""The depth path on the real frames of ../shared/data (skipped when absent)."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+
+import numpy as np
+import pytest
+
+from fallguard.cli import main
+from fallguard.depth.obstacles import detect_obstacles
+from fallguard.eval.segmentation import evaluate, score_labels
+from fallguard.frame import CameraIntrinsics
+
+pytestmark = pytest.mark.shared
+
+# pcl_floor: the carpet in front of the camera, below the back wall and boxes
+# (x < 560 px, y > 140 px): the laptop and the cardboard box stand there, nothing else.
+OPEN_CARPET = (0, 140, 560, 480)
+
+
+def _in_open_carpet(obj) -> bool:
+    x0, y0, x1, y1 = obj.bbox_px
+    cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+    return OPEN_CARPET[0] <= cx < OPEN_CARPET[2] and OPEN_CARPET[1] <= cy < OPEN_CARPET[3]
+
+
+def test_pcl_floor_laptop_and_box(shared_data):
+    from fallguard.io.sources import open_source
+
+    cam = CameraIntrinsics(525.0, 525.0, 320.0, 240.0, 640, 480)
+    src = open_source(shared_data / "pcl_floor", camera=cam)
+    records = [r for r in src.records if r.depth_path is not None]
+    assert len(records) == 3
+    for rec in records:
+        floor, objects = detect_obstacles(src.load_record(rec))
+        assert floor.found, floor.reason
+        assert 0.6 < floor.camera_height_m < 0.8  # about 0.71 m above the carpet
+        assert 40 < floor.camera_pitch_deg < 52
+        on_carpet = sorted((o for o in objects if _in_open_carpet(o)), key=lambda o: -o.n_points)
+        assert len(on_carpet) == 2, [o.bbox_px for o in on_carpet]
+        laptop, box = on_carpet
+        assert laptop.top_height_m == pytest.approx(0.23, abs=0.02)  # open lid
+        assert box.top_height_m == pytest.approx(0.09, abs=0.02)
+        assert laptop.bbox_px[0] < box.bbox_px[0]  # laptop on the left
+
+
+def test_mosd_segmentation_f1_on_every_third_frame(shared_data):
+    # Measured 0.94 on this subset and 0.93 on all 78 frames (IoU >= 0.5).
+    result = evaluate(shared_data / "mosd", "fallguard", warmup=False, limit=None, every=3)
+    t = result["total"]
+    assert t["frames"] == 26
+    assert t["f1"] >= 0.88, t
+    assert t["precision"] >= 0.9 and t["recall"] >= 0.85
+    assert t["floor_found"] == 26
+    assert t["support_recall"] >= 0.97
+
+
+def test_eval_cli_json(shared_data, capsys):
+    assert main(["eval", "segmentation", str(shared_data / "mosd"), "--limit", "2", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["method"] == "fallguard"
+    assert [f["frame_id"] for f in out["frames"]] == ["learn0", "learn1"]
+    assert out["total"]["n_gt"] == 4
+    assert {"precision", "recall", "f1", "over_segmented", "under_segmented"} <= set(out["total"])
+
+
+def test_eval_cli_table_and_bad_folder(shared_data, tmp_path, capsys):
+    assert main(["eval", "segmentation", str(shared_data / "mosd"), "--limit", "1"]) == 0
+    text = capsys.readouterr().out
+    assert "learn0" in text and "TOTAL 1 frames" in text
+    (tmp_path / "a_color.png").write_bytes(b"")
+    assert main(["eval", "segmentation", str(tmp_path)]) == 2
+
+
+@pytest.mark.skipif(importlib.util.find_spec("open3d") is None, reason="open3d not installed")
+def test_open3d_baseline_on_one_frame(shared_data):
+    from fallguard.depth.baseline_open3d import Open3DBaseline
+    from fallguard.eval.segmentation import objects_to_labels, read_labels
+    from fallguard.io.sources import open_source
+
+    src = open_source(shared_data / "mosd")
+    rec = src.records[0]
+    res = Open3DBaseline().segment(src.load_record(rec))
+    gt = read_labels(rec.label_path)
+    assert res.plane_found and 0.5 < res.inlier_ratio < 1.0
+    s = score_labels(gt, objects_to_labels(gt.shape, res.masks))
+    assert s["n_gt"] == 2 and s["n_pred"] >= 1
+
+
+def test_score_labels_counts():
+    gt = np.zeros((10, 20), np.uint16)
+    gt[:, :5] = 1  # table
+    gt[:, 5:10] = 20
+    gt[:, 10:15] = 30
+    gt[:, 15:] = 31
+    pred = np.zeros_like(gt, dtype=np.int32)
+    pred[:, 5:10] = 1  # exact
+    pred[:3, 10:15] = 2  # 30 in three pieces (IoU 0.3-0.4 each):
+    pred[3:6, 10:15] = 3  # over-segmented, not found
+    pred[6:, 10:15] = 4
+    s = score_labels(gt, pred)
+    assert (s["n_gt"], s["n_pred"], s["found"]) == (3, 4, 1)
+    assert s["over_segmented"] == 1 and s["under_segmented"] == 0
+    merged = np.zeros_like(pred)
+    merged[:, 10:] = 1  # one prediction over 30 and 31
+    s = score_labels(gt, merged)
+    assert s["under_segmented"] == 1 and s["found"] == 0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import sqlite3
 import subprocess
 import sys
@@ -266,3 +267,21 @@ def test_config_from_dict_rejects_unknown_keys():
     assert HazardMapConfig.from_dict({"confirm_after_frames": 5}).confirm_after_frames == 5
     with pytest.raises(Exception, match="unknown tracking parameter"):
         HazardMapConfig.from_dict({"confirm_after": 5})
+
+
+def test_history_command(tmp_path, capsys):
+    from fallguard.cli import main
+
+    db = tmp_path / "h.db"
+    hm = HazardMap(HazardMapConfig(db_path=str(db)))
+    for i in range(3):
+        hm.update([hazard()], frame_from(t_s=1_700_000_000.0 + i, name=f"f{i}"))
+    hm.store.close()
+    assert main(["history", str(db)]) == 0
+    out = capsys.readouterr().out
+    assert "1 live hazards:" in out and "#1 shoe [object] high confirmed" in out
+    assert "2 events:" in out and "confirmed" in out and "ALARM" in out and "frame f2" in out
+    assert main(["history", str(db), "--json", "--alarms"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert [e["kind"] for e in doc["events"]] == ["confirmed"] and doc["counts"]["live"] == 1
+    assert main(["history", str(tmp_path / "none.db")]) == 2

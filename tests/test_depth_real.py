@@ -104,6 +104,6 @@ def test_score_labels_counts():
     assert (s["n_gt"], s["n_pred"], s["found"]) == (3, 4, 1)
     assert s["over_segmented"] == 1 and s["under_segmented"] == 0
     merged = np.zeros_like(pred)
-    merged[:, 10:] = 1  # one prediction over 30 and 31
+    merged[:, 8:] = 1  # one prediction over 30 and 31 (and a bit of 20)
     s = score_labels(gt, merged)
     assert s["under_segmented"] == 1 and s["found"] == 0

@@ -177,3 +177,7 @@ def test_cli_sim_writes_the_frame_folder_and_demo_prints_the_table(tmp_path, cap
     assert out.count("\ncat ") == 2 and "\nbook " in out and "\npower adapter " in out
     assert (tmp_path / "d" / "paper_scene_gt.json").is_file()
     assert cli_main(["sim", "wall", "--n-frames", "0", "--out", str(tmp_path)]) == 2
+    capsys.readouterr()
+    assert cli_main(["sim", "wall", "--time", "--n-frames", "2", "--no-noise"]) == 0
+    timing = json.loads(capsys.readouterr().out)
+    assert timing["scene"] == "wall" and timing["n_frames"] == 2 and timing["median_ms"] > 0

@@ -124,8 +124,9 @@ class NoiseModel:
         if self.shadows:
             drop |= projector_shadow(z, intrinsics.fx_px * self.baseline_m)
         if self.edge_dropout:
-            edges = depth_edges(z, self.edge_jump_rel)
-            drop |= edges & (rng.random(z.shape) < self.edge_dropout_prob)
+            edges = np.flatnonzero(depth_edges(z, self.edge_jump_rel))
+            lost = edges[rng.random(len(edges)) < self.edge_dropout_prob]
+            drop.ravel()[lost] = True
         if self.dark_dropout:
             drop |= albedo_luma < self.dark_albedo
         if self.grazing_dropout:

@@ -267,6 +267,14 @@ _NEAR_M = 0.02
 _BOX_EDGES = [(i, j) for i in range(8) for j in range(i + 1, 8) if bin(i ^ j).count("1") == 1]
 
 
+@lru_cache(maxsize=8)
+def _ray_norms(fx, fy, cx, cy, w, h) -> np.ndarray:
+    """(H, W) lengths of the camera rays (rotation does not change them)."""
+    norms = np.linalg.norm(_camera_rays(fx, fy, cx, cy, w, h), axis=-1)
+    norms.setflags(write=False)
+    return norms
+
+
 def _screen_rect(
     bounds: tuple[np.ndarray, np.ndarray] | None,
     T_camera_world: np.ndarray,
@@ -426,7 +434,9 @@ def render(
     T_cw = invert_transform(T_wc)
     R_wc = T_wc[:3, :3]
     origin = T_wc[:3, 3].copy()
-    dirs = _camera_rays(K.fx_px, K.fy_px, K.cx_px, K.cy_px, w, h) @ R_wc.T
+    rays_camera = _camera_rays(K.fx_px, K.fy_px, K.cx_px, K.cy_px, w, h)
+    dirs = rays_camera @ R_wc.T
+    ray_norm = _ray_norms(K.fx_px, K.fy_px, K.cx_px, K.cy_px, w, h)
 
     depth = np.full((h, w), np.inf)
     ids = np.zeros((h, w), dtype=np.int32)
@@ -525,7 +535,7 @@ def render(
         rgb = albedo * (1.0 - s + s * shade)[:, None].astype(np.float32)
         color[y0:y1, x0:x1][m] = rgb
         albedo_luma[y0:y1, x0:x1][m] = albedo @ luma_weights
-        dn = np.linalg.norm(d, axis=1)
+        dn = ray_norm[y0:y1, x0:x1][m]
         cos_inc[y0:y1, x0:x1][m] = np.abs(np.einsum("ij,ij->i", surf.normal, d)) / dn
         visible_sum[idx] = points.sum(axis=0)
         counts[idx] = len(points)
@@ -540,7 +550,7 @@ def render(
 
     # Ground truth per instance.
     R_cw = T_cw[:3, :3]
-    valid = np.isfinite(depth_out)
+    n_valid_by_id = np.bincount(ids[np.isfinite(depth_out)], minlength=len(scene.objects) + 1)
     instances: list[InstanceTruth] = []
     for idx, obj in enumerate(scene.objects, start=1):
         c_w = obj.centroid_world()
@@ -548,8 +558,7 @@ def render(
         bounds = obj.bounds_world()
         n_vis = counts.get(idx, 0)
         if n_vis:
-            y0, y1, x0, x1 = rects[idx]
-            n_valid = int((valid[y0:y1, x0:x1] & (ids[y0:y1, x0:x1] == idx)).sum())
+            n_valid = int(n_valid_by_id[idx])
             vis_w = visible_sum[idx] / n_vis
             vis_c = transform_points(T_cw, vis_w)
         else:

@@ -155,8 +155,11 @@ class Plane(Primitive):
         n, e1, e2, _ = self._frame()
         rel = points - np.asarray(self.point_m)
         uv = np.stack([rel @ e1, rel @ e2], axis=1)
-        normal = _facing(np.broadcast_to(n, points.shape).copy(), dirs)
-        ones = np.ones((len(points), 2))
+        # Every ray that hits an infinite plane comes from the same side of it.
+        if len(dirs) and float(dirs[0] @ n) > 0:
+            n = -n
+        normal = np.broadcast_to(n, points.shape)
+        ones = np.broadcast_to(np.ones(2), (len(points), 2))
         return Surface(normal, uv, np.zeros(len(points), dtype=np.int64), ones)
 
     def bounds_world(self):

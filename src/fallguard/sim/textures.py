@@ -244,7 +244,7 @@ def animal_photos() -> list[tuple[str, Photo]]:
     dog = darknet_photo("dog.jpg", crop=(120, 200, 330, 545))
     if dog is not None:
         out.append(("dog", dog))
-    horse = darknet_photo("horses.jpg", crop=(0, 180, 230, 420))
+    horse = darknet_photo("horses.jpg", crop=(0, 180, 330, 420))
     if horse is not None:
         out.append(("horse", horse))
     return out

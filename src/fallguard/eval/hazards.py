@@ -134,6 +134,7 @@ class FrameHazardScore:
     severity_correct: int
     missed: list[str] = field(default_factory=list)
     false: list[str] = field(default_factory=list)
+    wrong_severity: list[str] = field(default_factory=list)
     timings_ms: dict[str, float] = field(default_factory=dict)
 
 
@@ -149,12 +150,19 @@ def score_hazards(frame_id: str, result: Any, things: list[TruthThing]) -> Frame
     used_h: set[int] = set()
     used_t: set[int] = set()
     sev_ok = 0
+    wrong = []
     for _ov, i, j in pairs:
         if i in used_h or j in used_t:
             continue
         used_h.add(i)
         used_t.add(j)
-        sev_ok += int(result.hazards[i].severity is things[j].expected)
+        h = result.hazards[i]
+        if h.severity is things[j].expected:
+            sev_ok += 1
+        else:
+            wrong.append(
+                f"{things[j].name} as {h.label} {h.severity.value} ({'+'.join(h.sources)})"
+            )
     return FrameHazardScore(
         frame_id=frame_id,
         n_truth=len(things),
@@ -163,6 +171,7 @@ def score_hazards(frame_id: str, result: Any, things: list[TruthThing]) -> Frame
         severity_correct=sev_ok,
         missed=[t.name for j, t in enumerate(things) if j not in used_t],
         false=[f"{h.label} ({h.sources})" for i, h in enumerate(result.hazards) if i not in used_h],
+        wrong_severity=wrong,
         timings_ms=dict(result.timings_ms),
     )
 
@@ -343,6 +352,7 @@ def evaluate(
         "false_per_frame": (n_rep - matched) / max(1, len(scores)),
         "missed_by_name": _count(n for s in scores for n in s.missed),
         "false_by_label": _count(f.split(" (")[0] for s in scores for f in s.false),
+        "wrong_severity": _count(w for s in scores for w in s.wrong_severity),
         "median_total_ms": statistics.median(totals) if totals else float("nan"),
         "localization": _summarize_errors(loc_rows),
         "per_frame": [s.__dict__ for s in scores],
@@ -402,6 +412,7 @@ def format_report(rep: dict[str, Any]) -> str:
         f"median frame {rep['median_total_ms']:.0f} ms",
         f"  missed: {rep['missed_by_name']}",
         f"  false: {rep['false_by_label']}",
+        f"  wrong severity: {rep['wrong_severity']}",
         "localization error (cm, median / p90, n) by method and distance:",
     ]
     bins = [f"{lo:g}-{hi:g} m" for lo, hi in DISTANCE_BINS_M] + ["all"]

@@ -165,7 +165,10 @@ class DetectionResult:
     warnings : list of str
         What could not be done (degraded input, rules not applied).
     timings_ms : dict of str to float
-        Per stage and ``total``.
+        Milliseconds: ``depth_path``, ``detector`` (its own run time, in a worker thread
+        overlapping the depth path when ``parallel_paths``), ``detector_wait`` (how long
+        the frame waited for it after the depth path), ``localization``,
+        ``classification``, ``fusion_rules`` and ``total`` (wall time of the frame).
     objects : list of FusedObject
         The fused objects behind hazards and ruled_out (same ids), for drawing.
     image_size_px : (width, height)

@@ -146,9 +146,24 @@ def detect_obstacles(
         margin_g = floor_margin_m(zg, rdn_g, config)
         cand = valid_g & (heights_g > margin_g) & (heights_g < config.max_object_height_m)
     min_grid_points = max(1, config.min_object_points // (s * s))
-    labels_g, n_labels = grow_regions(
-        zg, cand, intr_g.fx_px, config, straddle_g, min_seed_px=min_grid_points
+    # Segment only the box around the candidates (objects rarely fill the view).
+    rows = np.flatnonzero(cand.any(axis=1))
+    cols = np.flatnonzero(cand.any(axis=0))
+    if len(rows) == 0:
+        return floor, []
+    pad = config.smooth_window_px + 2 * config.crease_step_px + 2
+    r0, r1 = max(0, rows[0] - pad), min(cand.shape[0], rows[-1] + pad + 1)
+    c0, c1 = max(0, cols[0] - pad), min(cand.shape[1], cols[-1] + pad + 1)
+    labels_crop, n_labels = grow_regions(
+        zg[r0:r1, c0:c1],
+        cand[r0:r1, c0:c1],
+        intr_g.fx_px,
+        config,
+        straddle_g[r0:r1, c0:c1],
+        min_seed_px=min_grid_points,
     )
+    labels_g = np.zeros(cand.shape, dtype=np.int32)
+    labels_g[r0:r1, c0:c1] = labels_crop
     if n_labels == 0:
         return floor, []
     counts = np.bincount(labels_g.ravel(), minlength=n_labels + 1)

@@ -128,18 +128,20 @@ def test_random_scene_geometry(seed):
         assert inst.aabb_min_world_m[2] >= -1e-9  # nothing sinks into the floor
         assert inst.visible_px > 0
     assert any(i.top_height_m >= 0.03 and min(i.size_m[:2]) >= 0.05 for i in objs)
-    # No interpenetration: where two objects' boxes overlap, their pixels' points are
-    # never inside both (checked on the rendered surfaces, which is what sensors see).
+    # No interpenetration: vertical rays cast down over each pair's common footprint box
+    # never hit both objects (everything stands on the floor, so a shared column would
+    # mean the two solids overlap).
     prims = [o for o in scene.objects if o.kind == "object"]
     for p, q in itertools.combinations(prims, 2):
         lo = np.maximum(p.bounds_world()[0], q.bounds_world()[0])
         hi = np.minimum(p.bounds_world()[1], q.bounds_world()[1])
-        if np.all(lo < hi):
-            # Overlapping boxes only for round or yawed shapes: footprints stay apart.
-            cp, cq = p.centroid_world()[:2], q.centroid_world()[:2]
-            rp = np.hypot(*(p.bounds_world()[1] - p.bounds_world()[0])[:2]) / 2
-            rq = np.hypot(*(q.bounds_world()[1] - q.bounds_world()[0])[:2]) / 2
-            assert np.linalg.norm(cp - cq) > 0.5 * (rp + rq)
+        if np.any(lo[:2] >= hi[:2]):
+            continue
+        gx, gy = np.meshgrid(np.linspace(lo[0], hi[0], 40), np.linspace(lo[1], hi[1], 40))
+        origins = np.stack([gx.ravel(), gy.ravel(), np.full(gx.size, 2.0)], axis=1)
+        down = np.broadcast_to([0.0, 0.0, -1.0], origins.shape)
+        both = (p.intersect(origins, down) < np.inf) & (q.intersect(origins, down) < np.inf)
+        assert not both.any(), (p.name, q.name)
 
 
 def test_cli_sim_writes_the_frame_folder_and_demo_prints_the_table(tmp_path, capsys):

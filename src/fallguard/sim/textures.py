@@ -366,8 +366,9 @@ def book_textures(
     """A closed hardback lying flat: printed cover, page block on three edges, spine on one.
 
     Faces follow :class:`fallguard.sim.scene.Box`: 0 +x, 1 -x, 2 +y, 3 -y, 4 top, 5 bottom.
-    The spine is the -y long edge; the cover (top) carries a title, an illustration
-    (a crop of scikit-image's ``rocket`` photo), text lines and the author's name.
+    The spine is the -x edge (the left of the cover as it reads), the page block shows on
+    the other three; the cover (top) carries a title, an illustration (a crop of
+    scikit-image's ``rocket`` photo), a frame and the author's name.
     """
     rng = np.random.default_rng(seed)
     length_m, width_m, _ = size_m
@@ -393,13 +394,16 @@ def book_textures(
     x0 = (w_px - pw) // 2
     img8[y0 : y0 + ph, x0 : x0 + pw] = cv2.resize(photo, (pw, ph), interpolation=cv2.INTER_AREA)
     scale = h_px / 260.0
-    (tw, _), _ = cv2.getTextSize(title, cv2.FONT_HERSHEY_DUPLEX, 1.6 * scale, 3)
+    # Title as large as fits in 80 % of the cover's width.
+    (tw, _), _ = cv2.getTextSize(title, cv2.FONT_HERSHEY_DUPLEX, 1.0, 3)
+    title_scale = min(1.6 * scale, 0.8 * w_px / max(tw, 1))
+    (tw, _), _ = cv2.getTextSize(title, cv2.FONT_HERSHEY_DUPLEX, title_scale, 3)
     cv2.putText(
         img8,
         title,
         ((w_px - tw) // 2, int(h_px * 0.22)),
         cv2.FONT_HERSHEY_DUPLEX,
-        1.6 * scale,
+        title_scale,
         (245, 235, 200),
         max(int(3 * scale), 1),
         cv2.LINE_AA,
@@ -432,7 +436,7 @@ def book_textures(
     spine_tex = Stretched(spine8, label="book-spine")
     back = Solid(tuple(float(c) * 0.85 for c in cover_rgb))
     return PerFace(
-        {0: pages_tex, 1: pages_tex, 2: pages_tex, 3: spine_tex, 4: cover_tex, 5: back},
+        {0: pages_tex, 1: spine_tex, 2: pages_tex, 3: pages_tex, 4: cover_tex, 5: back},
         label=f"book:{title}",
     )
 

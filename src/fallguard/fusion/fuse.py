@@ -6,12 +6,14 @@ A depth object and an RGB detection are the same object when their pixel boxes
 overlap (intersection over the *smaller* box >= ``min_box_overlap``: the depth box
 misses the part of the object inside the floor margin, and the RGB box holds some
 floor, so plain IoU understates the match) and their 3D positions are within
-``max_distance_m`` (RGB: segmented box-centre position; depth: centroid). When the RGB
+``max_distance_m`` (RGB: segmented box-centre position; depth: centroid), or of a big
+object's size (``extent_distance_factor`` times its larger box side). When the RGB
 detection has no 3D position, the box overlap alone decides, with the stricter
 ``min_box_overlap_no_3d``. Each depth object joins its best RGB detection (highest
-overlap); one detection may absorb several depth pieces of the same object (a cat
-split at its legs). Before matching, RGB detections of different classes on the same
-object (IoU >= ``duplicate_iou``, left by per-class NMS) are reduced to the best one.
+overlap, weighted by 3D closeness); one detection may absorb several depth pieces of
+the same object (a cat split at its legs, a chair's seat and wheels). Before matching,
+RGB detections of different classes on the same object (IoU >= ``duplicate_iou``, left
+by per-class NMS) are reduced to the best one.
 
 Label rule (the better-supported label)
 ---------------------------------------
@@ -54,7 +56,9 @@ class FusionConfig:
     min_box_overlap_no_3d : float
         The same when the RGB detection has no 3D position.
     max_distance_m : float
-        Largest 3D distance between the two positions of one object.
+        Largest 3D distance between the two positions of one object ...
+    extent_distance_factor : float
+        ... or, for a big object, this fraction of its larger box side in metres.
     duplicate_iou : float
         RGB boxes overlapping by this IoU are the same object (different classes).
     classifier_override_probability : float
@@ -65,6 +69,7 @@ class FusionConfig:
     min_box_overlap: float = 0.3
     min_box_overlap_no_3d: float = 0.6
     max_distance_m: float = 0.35
+    extent_distance_factor: float = 0.6
     duplicate_iou: float = 0.7
     classifier_override_probability: float = 0.6
 
@@ -176,14 +181,31 @@ def dedupe_detections(
     return kept, dropped
 
 
+def _allowed_distance_m(rgb: LocalizedDetection, cfg: FusionConfig) -> float:
+    """3D distance within which a depth piece can belong to this detection: the fixed
+    ``max_distance_m``, or more for a big object (a chair's wheels are far from the point
+    at its box centre), ``extent_distance_factor`` times its larger box side in metres."""
+    allowed = cfg.max_distance_m
+    if rgb.size_m is not None:
+        side = np.asarray(rgb.size_m[:2], dtype=np.float64)
+        if np.isfinite(side).any():
+            allowed = max(allowed, cfg.extent_distance_factor * float(np.nanmax(side)))
+    return allowed
+
+
 def _same_object(rgb: LocalizedDetection, dep: NamedDepthObject, cfg: FusionConfig) -> float:
-    """Box overlap when the two are the same object by the matching rule, else -1."""
+    """Match score (> 0) when the two are the same object by the matching rule, else -1.
+
+    The score is the box overlap weighted by 3D closeness, so a piece inside two boxes
+    (a cat in front of a chair) joins the detection it is nearest to in 3D.
+    """
     overlap = box_overlap_min(rgb.detection.box_px, tuple(float(v) for v in dep.obj.bbox_px))
     if rgb.position_camera_m is None:
         return overlap if overlap >= cfg.min_box_overlap_no_3d else -1.0
     dist = float(np.linalg.norm(rgb.position_camera_m - dep.obj.centroid_camera_m))
-    if overlap >= cfg.min_box_overlap and dist <= cfg.max_distance_m:
-        return overlap
+    allowed = _allowed_distance_m(rgb, cfg)
+    if overlap >= cfg.min_box_overlap and dist <= allowed:
+        return overlap * (1.0 - 0.5 * dist / allowed)
     return -1.0
 
 

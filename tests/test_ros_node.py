@@ -289,7 +289,15 @@ def _wait_connected(proc, log_path, *endpoints) -> None:
     time.sleep(0.5)
 
 
-NODE_ARGS = ("confirm_after_frames:=2", "clear_after_empty_views:=3")
+# The node's config: the pipeline's defaults, hazards confirmed after 2 frames.
+CONFIG_TOML = """
+[pipeline]
+detector = "nanodet"
+
+[tracking]
+confirm_after_frames = 2
+clear_after_empty_views = 3
+"""
 
 
 @pytest.fixture(scope="module")
@@ -297,7 +305,9 @@ def node(ros_env, rospy, tmp_path_factory):
     """The node, started by roslaunch from ros/launch/fallguard.launch."""
     work = tmp_path_factory.mktemp("node")
     db = work / "hazards.db"
-    proc, log_path, log = _launch(work, "roslaunch", f"db_path:={db}", *NODE_ARGS)
+    config = work / "fallguard.toml"
+    config.write_text(CONFIG_TOML)
+    proc, log_path, log = _launch(work, "roslaunch", f"db_path:={db}", f"config:={config}")
     recorder = Recorder(rospy)
     robot = Robot(rospy)
     _wait_connected(proc, log_path, robot.pub_color, robot.pub_depth, recorder.subs[0])
@@ -308,6 +318,7 @@ def node(ros_env, rospy, tmp_path_factory):
         "db": db,
         "log": log_path,
         "work": work,
+        "config": config,
         "logs": [log],
     }
     yield state
@@ -461,7 +472,9 @@ def test_node_restart_reloads_live_hazards(node, sim_frames, rospy):
     _stop(node["proc"])
     with rec.lock:
         n_alarms = len(rec.alarms)
-    proc, log_path, log = _launch(node["work"], "restart", f"db_path:={node['db']}", *NODE_ARGS)
+    proc, log_path, log = _launch(
+        node["work"], "restart", f"db_path:={node['db']}", f"config:={node['config']}"
+    )
     node["proc"] = proc
     node["logs"].append(log)
     _wait_connected(proc, log_path, robot.pub_color, robot.pub_depth, rec.subs[0])

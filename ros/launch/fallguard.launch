@@ -15,15 +15,14 @@
        image header's frame_id). -->
   <arg name="world_frame" default="map"/>
   <arg name="camera_frame" default=""/>
-  <!-- Pipeline: a config file and/or single overrides (empty: defaults). -->
+  <!-- A TOML config (pipeline tables and [tracking], see docs/ros.md) and/or single
+       pipeline overrides (empty: the defaults). -->
   <arg name="config" default=""/>
   <arg name="detector" default=""/>
   <arg name="rules_file" default=""/>
   <arg name="map_file" default=""/>
   <!-- Hazard history (SQLite); empty: $ROS_HOME/fallguard_hazards.db. -->
   <arg name="db_path" default=""/>
-  <arg name="confirm_after_frames" default="3"/>
-  <arg name="clear_after_empty_views" default="5"/>
   <arg name="output" default="screen"/>
   <!-- Node name: its outputs are ~hazards, ~markers, ~alarms under it. -->
   <arg name="node_name" default="fallguard"/>
@@ -39,10 +38,8 @@
     <param name="rules_file" value="$(arg rules_file)"/>
     <param name="map_file" value="$(arg map_file)"/>
     <param name="db_path" value="$(arg db_path)"/>
-    <rosparam subst_value="true">
-      tracking:
-        confirm_after_frames: $(arg confirm_after_frames)
-        clear_after_empty_views: $(arg clear_after_empty_views)
-    </rosparam>
+    <!-- Hazard-map settings over the config's [tracking], e.g.
+    <rosparam param="tracking">{confirm_after_frames: 3, clear_after_empty_views: 5}</rosparam>
+    -->
   </node>
 </launch>

@@ -104,13 +104,22 @@ def _default_db_path() -> Path:
     return ros_home / "fallguard_hazards.db"
 
 
-def build_pipeline(params: NodeParams) -> Any:
-    """The detection pipeline from the config file and the parameter overrides."""
+def build_pipeline(params: NodeParams) -> tuple[Any, HazardMapConfig]:
+    """The pipeline and the hazard-map settings from ``~config`` and the overrides.
+
+    ``~config`` is the TOML of :func:`fallguard.runconfig.load_run_config` (pipeline
+    tables and ``[tracking]``); ``~tracking`` entries override its ``[tracking]``.
+    """
     import dataclasses
 
-    from fallguard.pipeline import Pipeline, PipelineConfig
+    from fallguard.pipeline import Pipeline
+    from fallguard.runconfig import load_run_config
 
-    config = PipelineConfig.from_file(params.config) if params.config else PipelineConfig()
+    config, tracking = load_run_config(params.config or None)
+    db = params.db_path or tracking.db_path or str(_default_db_path())
+    tracking = HazardMapConfig.from_dict(
+        {**tracking.to_dict(), **params.tracking, "db_path": db}, "~tracking"
+    )
     overrides = {
         k: v
         for k, v in (
@@ -124,7 +133,7 @@ def build_pipeline(params: NodeParams) -> Any:
     for key in overrides:
         if key not in known:
             raise InputError(f"~{key}", f"not a pipeline setting (settings: {sorted(known)})")
-    return Pipeline(dataclasses.replace(config, **overrides))
+    return Pipeline(dataclasses.replace(config, **overrides)), tracking
 
 
 def frame_from_messages(
@@ -211,7 +220,9 @@ class LatestSlot:
 class FallguardNode:
     """The running node: subscriptions, the worker thread, and the publishers."""
 
-    def __init__(self, rospy: Any, params: NodeParams, pipeline: Any) -> None:
+    def __init__(
+        self, rospy: Any, params: NodeParams, pipeline: Any, tracking: HazardMapConfig
+    ) -> None:
         import message_filters
         import tf2_ros
         from sensor_msgs.msg import CameraInfo, Image
@@ -221,8 +232,6 @@ class FallguardNode:
         self.rospy = rospy
         self.params = params
         self.pipeline = pipeline
-        db = Path(params.db_path) if params.db_path else _default_db_path()
-        tracking = HazardMapConfig.from_dict({**params.tracking, "db_path": str(db)}, "~tracking")
         self.hazard_map = HazardMap(tracking)
         self.processed_frames = 0
         self.bad_frames = 0
@@ -255,12 +264,13 @@ class FallguardNode:
         self.worker.start()
         rospy.on_shutdown(self.shutdown)
         rospy.loginfo(
-            "fallguard: color %s, depth %s, info %s, world frame %s, %d live hazards",
+            "fallguard: color %s, depth %s, info %s, world frame %s, %d live hazards in %s",
             params.color_topic,
             params.depth_topic,
             params.info_topic,
             params.world_frame,
             len(self.hazard_map.tracks),
+            tracking.db_path,
         )
 
     @property
@@ -435,11 +445,11 @@ def main(argv: list[str] | None = None) -> int:
     rospy.init_node("fallguard", argv=argv)
     params = NodeParams.from_ros(rospy)
     try:
-        pipeline = build_pipeline(params)
+        pipeline, tracking = build_pipeline(params)
     except InputError as exc:
         rospy.logfatal("fallguard: %s", exc)
         return 2
-    FallguardNode(rospy, params, pipeline)
+    FallguardNode(rospy, params, pipeline, tracking)
     rospy.spin()
     return 0
 

@@ -183,3 +183,22 @@ def test_cli_sim_writes_the_frame_folder_and_demo_prints_the_table(tmp_path, cap
     assert cli_main(["sim", "wall", "--time", "--n-frames", "2", "--no-noise"]) == 0
     timing = json.loads(capsys.readouterr().out)
     assert timing["scene"] == "wall" and timing["n_frames"] == 2 and timing["median_ms"] > 0
+
+
+def test_random_scenes_work_without_the_darknet_photos(monkeypatch, tmp_path):
+    from fallguard.sim import textures
+
+    monkeypatch.setattr(textures, "DARKNET_DATA_DIR", tmp_path / "absent")
+    assert [name for name, _ in textures.animal_photos()] == ["cat", "cat"]
+    names = set()
+    for seed in range(8):
+        names |= {o.name for o in random_scene(seed, n_objects=10).objects}
+    assert "cat" in names and not names & {"dog", "horse"}
+
+
+def test_sim_cli_reports_an_unwritable_output_folder(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    assert cli_main(["sim", "wall", "--out", str(blocker / "sub")]) == 2
+    err = capsys.readouterr().err
+    assert "cannot create the output folder" in err and len(err.strip().splitlines()) == 1

@@ -47,7 +47,10 @@ def write_frame(
     ``camera.json`` is (re)written with this frame's intrinsics.
     """
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(out, f"cannot create the output folder ({exc.strerror or exc})") from None
     paths = {
         "color": out / f"{name}_color.png",
         "depth": out / f"{name}_depth.png",

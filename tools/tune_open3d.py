@@ -17,10 +17,13 @@ from fallguard.eval import segmentation as seg
 
 
 def main(folder: str) -> None:
+    # Earlier passes: plane distance 0.005 / 0.01 / 0.02 m x eps 0.01 / 0.02 m (min points
+    # 10), and plane 0.005 m x eps 0.005 / 0.0075 / 0.01 m x min points 5 / 10 / 20;
+    # best so far 0.01 m / 0.01 m / 10 (F1 0.784). This pass is around it:
     grid = {
-        "plane_distance_m": [0.005, 0.01, 0.015, 0.02],
-        "cluster_eps_m": [0.005, 0.0075, 0.01, 0.02],
-        "cluster_min_points": [5, 10, 20],
+        "plane_distance_m": [0.01, 0.015],
+        "cluster_eps_m": [0.0075, 0.01, 0.015],
+        "cluster_min_points": [10, 20],
     }
     for values in itertools.product(*grid.values()):
         params = replace(Open3DParams(), **dict(zip(grid, values, strict=True)))

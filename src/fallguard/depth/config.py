@@ -24,6 +24,8 @@ from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from fallguard.errors import InputError
 
 
@@ -146,7 +148,13 @@ class DepthConfig:
     max_object_size_m: float = 2.0
 
     def sigma_z_m(self, z_m):
-        """Depth noise (metres) at depth ``z_m`` (scalar or array, metres)."""
+        """Depth noise (metres) at depth ``z_m`` (scalar or array, metres; float32 stays
+        float32)."""
+        if isinstance(z_m, np.ndarray):
+            out = z_m * z_m
+            out *= out.dtype.type(self.noise_sigma2_per_m)
+            out += out.dtype.type(self.noise_sigma0_m)
+            return out
         return self.noise_sigma0_m + self.noise_sigma2_per_m * z_m * z_m
 
     def with_overrides(self, **overrides: Any) -> DepthConfig:

@@ -56,10 +56,11 @@ def floor_margin_m(depth_m: np.ndarray, ray_dot_n: np.ndarray, config: DepthConf
     Depth noise acts along the ray; seen along the floor normal it shrinks by the cosine
     of the incidence angle (``|n . ray| / ray_z``, with ray = (x/z, y/z, 1)).
     """
-    sigma_h = config.sigma_z_m(depth_m) * np.abs(ray_dot_n)
-    return np.clip(
-        config.floor_margin_k_sigma * sigma_h, config.floor_margin_min_m, config.floor_margin_max_m
-    )
+    m = config.sigma_z_m(depth_m) * np.abs(ray_dot_n)
+    m *= np.float32(config.floor_margin_k_sigma)
+    np.maximum(m, np.float32(config.floor_margin_min_m), out=m)
+    np.minimum(m, np.float32(config.floor_margin_max_m), out=m)
+    return m
 
 
 def _hypotheses(
@@ -197,9 +198,9 @@ def fit_floor_organized(
     best = int(np.argmax(scores))
     normal, offset = normals[best], float(offsets[best])
 
-    # Refine on every other grid point, weighting each by its inverse noise variance.
-    dense_all = points_camera_m[valid]
-    dense = dense_all[::_REFINE_STEP]
+    # Refine on a regular subsample of the grid, weighting by inverse noise variance.
+    sub = (slice(None, None, _REFINE_STEP), slice(None, None, _REFINE_STEP))
+    dense = points_camera_m[sub][valid[sub]]
     zd = dense[:, 2]
     sig = config.sigma_z_m(zd)
     thr_d = (config.floor_inlier_k_sigma * sig + config.floor_inlier_min_m).astype(np.float32)
@@ -214,19 +215,19 @@ def fit_floor_organized(
     if not _plausible(normal[None], np.array([offset]), T_world_camera, config)[0]:
         return FloorPlane.none("the best plane left the plausible floor range when refined"), None
 
-    heights = np.full(valid.shape, np.nan, dtype=np.float32)
-    heights[valid] = dense_all @ normal.astype(np.float32) + np.float32(offset)
-    zd = dense_all[:, 2]
-    ray_n = ray_dot_normal(intrinsics_grid, normal)[valid]
-    margin = floor_margin_m(zd, ray_n, config)
-    inl_dense = np.abs(heights[valid]) <= margin
-    inlier_mask = np.zeros(valid.shape, dtype=bool)
-    inlier_mask[valid] = inl_dense
-    ratio = float(inl_dense.sum()) / n_valid
+    # Heights on the organized grid: z * (n . ray) + d, NaN where depth is invalid.
+    z_grid = np.where(valid, points_camera_m[..., 2], np.float32(np.nan))
+    rdn = ray_dot_normal(intrinsics_grid, normal)
+    heights = z_grid * rdn + np.float32(offset)
+    margin = floor_margin_m(z_grid, rdn, config)
+    with np.errstate(invalid="ignore"):
+        inlier_mask = np.abs(heights) <= margin
+    ratio = float(np.count_nonzero(inlier_mask)) / n_valid
     # Floor area: each pixel covers (z/fx)(z/fy) m^2 facing the camera, 1/cos more on the floor.
-    cos_inc = np.maximum(np.abs(ray_n[inl_dense]), 0.05)
+    cos_inc = np.maximum(np.abs(rdn), np.float32(0.05))
     area = float(
-        np.sum(zd[inl_dense] ** 2 / cos_inc) / (intrinsics_grid.fx_px * intrinsics_grid.fy_px)
+        np.sum(np.where(inlier_mask, z_grid * z_grid / cos_inc, np.float32(0.0)))
+        / (intrinsics_grid.fx_px * intrinsics_grid.fy_px)
     )
     if ratio < config.floor_min_inlier_ratio or area < config.floor_min_area_m2:
         return (

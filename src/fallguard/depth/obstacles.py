@@ -162,33 +162,34 @@ def detect_obstacles(
         straddle_g[r0:r1, c0:c1],
         min_seed_px=min_grid_points,
     )
-    labels_g = np.zeros(cand.shape, dtype=np.int32)
-    labels_g[r0:r1, c0:c1] = labels_crop
     if n_labels == 0:
         return floor, []
-    counts = np.bincount(labels_g.ravel(), minlength=n_labels + 1)
+    counts = np.bincount(labels_crop.ravel(), minlength=n_labels + 1)
     keep = counts >= min_grid_points
     keep[0] = False
-    remap = np.zeros(n_labels + 1, dtype=np.int32)
+    remap = np.zeros(n_labels + 1, dtype=np.uint16 if n_labels < 65535 else np.int32)
     remap[keep] = np.arange(1, int(keep.sum()) + 1)
-    labels_g = remap[labels_g]
+    labels_crop = remap[labels_crop]
+    # Full-resolution labels of the crop: nearest upsampling, then only pixels that are
+    # themselves above the floor margin.
+    R0, R1 = r0 * s, min(depth.shape[0], r1 * s)
+    C0, C1 = c0 * s, min(depth.shape[1], c1 * s)
     if s > 1:
-        full = np.zeros(depth.shape, dtype=np.int32)
-        hh, ww = labels_g.shape
-        full[: hh * s, : ww * s] = np.repeat(np.repeat(labels_g, s, axis=0), s, axis=1)
+        full = np.repeat(np.repeat(labels_crop, s, axis=0), s, axis=1)[: R1 - R0, : C1 - C0]
     else:
-        full = labels_g
-    full[~above_full] = 0
+        full = labels_crop.copy()
+    full[~above_full[R0:R1, C0:C1]] = 0
 
     e1, e2 = floor_basis(n)
     objects: list[DepthObject] = []
     for k, sl in enumerate(ndimage.find_objects(full), start=1):
         if sl is None:
             continue
-        ys, xs = sl
+        ys = slice(sl[0].start + R0, sl[0].stop + R0)
+        xs = slice(sl[1].start + C0, sl[1].stop + C0)
         mask = np.zeros(depth.shape, dtype=bool)
-        mask[ys, xs] = full[ys, xs] == k
-        if int(mask[ys, xs].sum()) < config.min_object_points:
+        mask[ys, xs] = full[sl] == k
+        if int(np.count_nonzero(mask[ys, xs])) < config.min_object_points:
             continue
         obj = _measure(frame, floor, mask, ys, xs, k, e1, e2)
         size = max(float(obj.extent_m.max()), 0.0)

@@ -19,6 +19,8 @@ faces stays one object while two stacked boxes are cut at their contact.
 
 from __future__ import annotations
 
+import functools
+
 import cv2
 import numpy as np
 from scipy import ndimage
@@ -45,21 +47,22 @@ def block_mean_depth(
     d = depth_m[: hh * s, : ww * s]
     z = np.where(v, d, np.float32(0.0)).astype(np.float32, copy=False)
     zb = np.where(v, d, np.float32(1e9)).astype(np.float32, copy=False)
-    # Strided slices instead of reshaped reductions: contiguous adds are much faster.
-    parts = [(i, j) for i in range(s) for j in range(s)]
-    zs = sum(z[i::s, j::s] for i, j in parts)
-    cnt = sum(v[i::s, j::s].astype(np.float32) for i, j in parts)
-    zmin = zb[0::s, 0::s].copy()
-    zmax = z[0::s, 0::s].copy()
-    for i, j in parts[1:]:
-        np.minimum(zmin, zb[i::s, j::s], out=zmin)
-        np.maximum(zmax, z[i::s, j::s], out=zmax)
+    # OpenCV's area resize is the block mean; erode/dilate anchored at the block's corner,
+    # sampled at block corners, are the block min/max.
+    area = s * s
+    zs = cv2.resize(z, (ww, hh), interpolation=cv2.INTER_AREA) * np.float32(area)
+    cnt = cv2.resize(v.view(np.uint8).astype(np.float32), (ww, hh), interpolation=cv2.INTER_AREA)
+    cnt *= np.float32(area)
+    kernel = np.ones((s, s), np.uint8)
+    zmin = cv2.erode(zb, kernel, anchor=(0, 0), borderType=cv2.BORDER_REPLICATE)[::s, ::s]
+    zmax = cv2.dilate(z, kernel, anchor=(0, 0), borderType=cv2.BORDER_REPLICATE)[::s, ::s]
     with np.errstate(invalid="ignore", divide="ignore"):
         out = zs / cnt
     step = zmin * np.float32(s * np.tan(np.radians(config.max_incidence_deg)) / fx_px)
     straddle = (zmax - zmin) > step + np.float32(config.jump_k_sigma) * config.sigma_z_m(zmin)
-    out[cnt < 0.5 * s * s] = np.nan
-    return out, straddle & (cnt >= 0.5 * s * s)
+    enough = cnt >= np.float32(0.5 * area - 1e-3)
+    out[~enough] = np.nan
+    return out, straddle & enough
 
 
 def _box(img: np.ndarray, k: int) -> np.ndarray:
@@ -179,6 +182,7 @@ def concave_creases(
     return candidate & (ratio > 1.0)
 
 
+@functools.lru_cache(maxsize=64)
 def _noise_gain(window_px: int, step_px: int) -> float:
     """Noise of ``d2 / step`` of a ``window x window`` box mean, per unit white noise."""
     box = np.ones(window_px) / window_px

@@ -127,3 +127,24 @@ def test_run_frame_folder(tmp_path, capsys):
         for t in summary["tracked_hazards"]
     )
     assert not (out / "hazards.db").exists()
+
+
+@pytest.mark.shared
+def test_run_real_frames_without_poses(shared_data, tmp_path, capsys):
+    """Real Kinect frames (pcl_floor: a laptop and a box on a carpet) have no pose: the
+    run reports hazards per frame, says they are not tracked, and the history is empty."""
+    out = tmp_path / "out"
+    src = shared_data / "pcl_floor"
+    assert (
+        main(["run", str(src), "--out", str(out), "--quiet", "--camera", "525,525,320,240,640,480"])
+        == 0
+    )
+    lines = [json.loads(s) for s in (out / "detections.jsonl").read_text().splitlines()]
+    assert len(lines) == 3
+    assert all(not d["tracking"]["pose_known"] for d in lines)
+    assert all(d["floor"]["found"] for d in lines)
+    assert any(d["hazards"] for d in lines)  # the box and the laptop stand on the floor
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["frames"]["without_pose"] == 3 and summary["tracked_hazards"] == []
+    assert summary["events"]["appeared"] == 0
+    assert "3 frames had no camera pose" in capsys.readouterr().out

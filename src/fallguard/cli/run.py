@@ -54,6 +54,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def open_run_source(args: argparse.Namespace) -> Any:
     """The frame source; ROS bags get the topic/frame options."""
     from fallguard.io import open_source
+    from fallguard.io.camera_file import camera_from_spec
     from fallguard.io.rosbag import RosbagSource, is_rosbag
 
     path = Path(args.source)
@@ -67,20 +68,17 @@ def open_run_source(args: argparse.Namespace) -> Any:
     if args.max_pair_dt is not None:
         bag_options["max_pair_dt_s"] = args.max_pair_dt
     given = {k: v for k, v in bag_options.items() if v is not None}
+    camera = camera_from_spec(args.camera) if args.camera else None
     if is_rosbag(path) and given:
-        camera = None
-        if args.camera:
-            from fallguard.io.images import resolve_camera
-
-            camera = resolve_camera(args.camera).intrinsics
-        return RosbagSource(path, camera=camera, **given)
+        intrinsics = camera.intrinsics if camera is not None else None
+        return RosbagSource(path, camera=intrinsics, **given)
     if given:
         from fallguard.errors import InputError
 
         raise InputError(
             path, f"{', '.join('--' + k.replace('_', '-') for k in given)}: only for ROS bags"
         )
-    return open_source(path, camera=args.camera, depth_scale_m=args.depth_scale)
+    return open_source(path, camera=camera, depth_scale_m=args.depth_scale)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -107,6 +105,7 @@ def run(args: argparse.Namespace) -> int:
     total = len(source) if args.max_frames is None else min(len(source), args.max_frames)
     severities: Counter[str] = Counter()
     frames_with_hazards = 0
+    frames_without_pose = 0
     processed = 0
     failed: list[str] = []
     t_start = time.perf_counter()
@@ -138,6 +137,7 @@ def run(args: argparse.Namespace) -> int:
                 write_annotated(str(out / "images" / f"{frame.frame_id}.jpg"), frame.color, result)
             severities.update(h.severity.value for h in result.hazards)
             frames_with_hazards += bool(result.hazards)
+            frames_without_pose += frame.T_world_camera is None
             processed += 1
             bar.update(1)
             bar.set_postfix(hazards=len(result.hazards), tracked=len(hazard_map.confirmed))
@@ -153,6 +153,7 @@ def run(args: argparse.Namespace) -> int:
             "bad_input": len(source_errors),
             "failed": len(failed),
             "with_hazards": frames_with_hazards,
+            "without_pose": frames_without_pose,
         },
         "detections_by_severity": dict(severities),
         "tracked_hazards": [t.to_json() for t in hazard_map.confirmed],
@@ -179,6 +180,11 @@ def _print_summary(s: dict[str, Any]) -> None:
         f"{f['with_hazards']} with hazards; "
         f"{s['speed']['frames_per_s']} frames/s"
     )
+    if f["without_pose"]:
+        print(
+            f"{f['without_pose']} frames had no camera pose: their hazards have no world "
+            "position and are not tracked"
+        )
     tracked = s["tracked_hazards"]
     print(f"{len(tracked)} confirmed hazards (history in {s['database']}):")
     for t in tracked:

@@ -17,6 +17,8 @@ pytestmark = pytest.mark.shared
 
 # pcl_floor: the carpet in front of the camera, below the back wall and boxes
 # (x < 560 px, y > 140 px): the laptop and the cardboard box stand there, nothing else.
+# Right of it, at about (590, 285) px, a chair foot (castor, about 5 cm) stands on the
+# carpet: a real small obstacle that must be found too.
 OPEN_CARPET = (0, 140, 560, 480)
 
 
@@ -44,6 +46,8 @@ def test_pcl_floor_laptop_and_box(shared_data):
         assert laptop.top_height_m == pytest.approx(0.23, abs=0.02)  # open lid
         assert box.top_height_m == pytest.approx(0.09, abs=0.02)
         assert laptop.bbox_px[0] < box.bbox_px[0]  # laptop on the left
+        feet = [o for o in objects if o.bbox_px[0] > 560 and 250 < o.bbox_px[1] < 300]
+        assert len(feet) == 1 and 0.03 < feet[0].top_height_m < 0.08
 
 
 def test_mosd_segmentation_f1_on_every_third_frame(shared_data):

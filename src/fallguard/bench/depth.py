@@ -7,6 +7,8 @@ Open3D baseline (segment_plane + cluster_dbscan) in the same run.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
 import time
 from pathlib import Path
 from typing import Any
@@ -54,15 +56,20 @@ def _frames(data: Path, n_mosd: int) -> list[tuple[str, Any]]:
     return out
 
 
-def _time_each(fn, frames, repeats: int, warmup: int) -> list[float]:
+def _time_each(fn, frames, repeats: int, warmup: int, cpu: list[float] | None = None):
+    """Wall-clock ms per call; the process CPU ms go to ``cpu`` (less sensitive to other
+    programs on a shared machine, but counting every thread)."""
     for _ in range(warmup):
         fn(frames[0])
     samples = []
     for _ in range(repeats):
         for f in frames:
+            c0 = time.process_time()
             t0 = time.perf_counter()
             fn(f)
             samples.append((time.perf_counter() - t0) * 1e3)
+            if cpu is not None:
+                cpu.append((time.process_time() - c0) * 1e3)
     return samples
 
 
@@ -90,27 +97,32 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     warmup = max(1, getattr(args, "warmup", 1))
     results = []
     ours: dict[str, list[float]] = {}
+    cpu_ours: list[float] = []
     for kind in sorted({k for k, _ in frames}):
         fs = [f for k, f in frames if k == kind]
-        ours[kind] = _time_each(lambda f: detect_obstacles(f), fs, repeats, warmup)
+        ours[kind] = _time_each(lambda f: detect_obstacles(f), fs, repeats, warmup, cpu_ours)
         results.append(
             _row(f"fallguard depth path, {kind} ({len(fs)} frames)", ours[kind], TARGET_MS)
         )
     all_ours = [t for v in ours.values() for t in v]
     results.append(_row("fallguard depth path, all frames", all_ours, TARGET_MS))
-    extra: dict[str, Any] = {}
+    extra: dict[str, Any] = {"fallguard_cpu_ms_median": round(float(np.median(cpu_ours)), 1)}
+    with contextlib.suppress(OSError):
+        extra["load_average_1min"] = round(os.getloadavg()[0], 2)
     if not getattr(args, "no_open3d", False):
         try:
             from fallguard.depth.baseline_open3d import Open3DBaseline
 
             base = Open3DBaseline()
-            o3d_all = []
+            o3d_all: list[float] = []
+            cpu_o3d: list[float] = []
             for kind in sorted({k for k, _ in frames}):
                 fs = [f for k, f in frames if k == kind]
-                s = _time_each(base.segment, fs, 1, 1)
+                s = _time_each(base.segment, fs, 1, 1, cpu_o3d)
                 o3d_all += s
                 results.append(_row(f"Open3D plane + DBSCAN, {kind} ({len(fs)} frames)", s))
             results.append(_row("Open3D plane + DBSCAN, all frames", o3d_all))
+            extra["open3d_cpu_ms_median"] = round(float(np.median(cpu_o3d)), 1)
             ratio = float(np.median(o3d_all) / np.median(all_ours))
             extra["speedup_vs_open3d"] = round(ratio, 1)
             extra["speedup_target"] = (

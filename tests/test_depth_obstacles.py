@@ -9,7 +9,7 @@ from depth_scenes import KINECT, box, render
 from fallguard.depth.config import DepthConfig
 from fallguard.depth.obstacles import detect_obstacles
 from fallguard.depth.segment import grow_regions
-from fallguard.frame import Frame
+from fallguard.frame import CameraIntrinsics, Frame
 
 
 def _owner(obj, ids) -> dict[int, int]:
@@ -84,6 +84,16 @@ def test_no_floor_means_no_objects():
     )
     floor, objects = detect_obstacles(frame)
     assert not floor.found
+    assert objects == []
+
+
+@pytest.mark.parametrize("size", [(1, 1), (12, 9)])
+def test_tiny_frame_is_no_floor(size):
+    w, h = size
+    K = CameraIntrinsics(10.0, 10.0, (w - 1) / 2, (h - 1) / 2, w, h)
+    frame = Frame(np.zeros((h, w, 3), np.uint8), np.ones((h, w), np.float32), K)
+    floor, objects = detect_obstacles(frame)
+    assert not floor.found and "too small" in floor.reason
     assert objects == []
 
 

@@ -27,6 +27,8 @@ _BOTTOM_PERCENTILE = 2.0
 # 2 cm book's top, at 3-4 mm noise, reads 2.7 cm; its 75th reads 2.2 cm.
 _HEIGHT_TEST_PERCENTILE = 75.0
 _HULL_MAX_POINTS = 2000
+# Smallest segmentation grid side (pixels) that can hold a floor and an object.
+_MIN_GRID_SIDE_PX = 8
 
 
 def floor_basis(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -119,8 +121,10 @@ def detect_obstacles(
     if frame.depth_m is None:
         return FloorPlane.none("the frame has no depth image"), []
     depth = frame.depth_m
-    valid = valid_depth(depth, config)
     s = config.grid_stride_px
+    if min(depth.shape) < _MIN_GRID_SIDE_PX * s:
+        return FloorPlane.none(f"frame {depth.shape[1]}x{depth.shape[0]} is too small"), []
+    valid = valid_depth(depth, config)
     intr_g = frame.intrinsics.scaled(1.0 / s) if s > 1 else frame.intrinsics
     zg, straddle_g = block_mean_depth(depth, valid, s, frame.intrinsics.fx_px, config)
     valid_g = np.isfinite(zg)

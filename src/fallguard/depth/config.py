@@ -12,9 +12,10 @@ Depth noise model
 -----------------
 Structured-light and stereo depth noise grows with the square of the distance
 (constant noise in disparity): ``sigma_z(z) = noise_sigma0_m + noise_sigma2_per_m * z**2``.
-The defaults follow published Kinect v1 measurements (about 1.5 mm at 1 m, 1.3 cm at 3 m,
-including the disparity quantization step). Every threshold that compares depths scales
-with this sigma, so the same parameters hold near and far.
+The defaults give 2.2 mm at 1 m and 1.3 cm at 3 m, the size of published Kinect v1
+figures; on the mOSD table (real Kinect) the plane residuals measured 1.5-2.4 mm at
+0.73-0.88 m where the model says 1.5-1.9 mm. Every threshold that compares depths
+scales with this sigma, so the same parameters hold near and far.
 """
 
 from __future__ import annotations

@@ -1,12 +1,16 @@
-"""Region growing on the organized cloud, as connected components of a cut neighbour graph.
+"""Region growing on the organized cloud: connected components between edge pixels.
 
-Each pixel of the (downsampled) grid is linked to its 4 neighbours; a link survives when
-1. the depths are continuous: the step is no larger than a surface at
-   ``max_incidence_deg`` makes between neighbouring rays, plus ``jump_k_sigma`` sigmas;
-2. the surface does not bend concavely across it by more than ``concave_crease_deg``
-   (and more than ``crease_k_sigma`` noise sigmas).
-Region growing over the surviving links is exactly the connected components of the
-graph, which OpenCV labels in one pass on an image that interleaves nodes and links.
+On the (downsampled) grid of candidate pixels (valid, above the floor margin):
+1. depth jumps: a 4-neighbour link is cut when the step is larger than a surface at
+   ``max_incidence_deg`` makes between neighbouring rays plus ``jump_k_sigma`` noise
+   sigmas, or when it is not explained by either side's own slope (an occluding edge
+   in front of a steep surface); blocks that straddle a jump are edges too;
+2. concave creases: pixels where the surface bends concavely by more than
+   ``concave_crease_deg`` and more than ``crease_k_sigma`` sigmas of that measure;
+3. the edge pixels are dilated by one pixel (one missed link must not join two objects),
+   the other candidates are labelled by 4-connected components (OpenCV, one pass), and
+   components too small to be objects plus the edge pixels join the nearest region
+   whose depth they continue.
 
 Why the concavity test works on inverse depth: with ``w = 1/z`` every 3D plane is linear
 in pixel coordinates, and the camera-facing surface of a convex object is a concave
@@ -215,17 +219,6 @@ def link_masks(
         jump = cv2.dilate(jump.view(np.uint8), np.ones((2 * r + 1, 2 * r + 1), np.uint8)) > 0
     crease = concave_creases(depth_m, candidate, candidate & ~jump, fx_px, config)
     return right, down, crease
-
-
-def label_links(candidate: np.ndarray, right: np.ndarray, down: np.ndarray) -> np.ndarray:
-    """Connected components of the grid graph; shape (h, w), int32, 0 = not a candidate."""
-    h, w = candidate.shape
-    img = np.zeros((2 * h - 1, 2 * w - 1), dtype=np.uint8)
-    img[::2, ::2] = candidate
-    img[::2, 1::2] = right
-    img[1::2, ::2] = down
-    _, lab = cv2.connectedComponents(img, connectivity=4, ltype=cv2.CV_32S)
-    return lab[::2, ::2]
 
 
 def grow_regions(

@@ -16,7 +16,13 @@ from scipy.spatial.transform import Rotation
 
 from fallguard.frame import CameraIntrinsics
 from fallguard.geometry import pixel_grid
-from fallguard.io.ros_image import camera_info_fields, depth_to_image, rgb_to_image
+from fallguard.io.ros_image import (
+    camera_info_fields,
+    depth_to_compressed,
+    depth_to_image,
+    rgb_to_compressed,
+    rgb_to_image,
+)
 from fallguard.io.tf_tree import transform_matrix
 
 CAMERA = CameraIntrinsics(80.0, 80.0, 39.5, 29.5, 80, 60)
@@ -79,6 +85,11 @@ class BagSpec:
     extra_image_topics: dict[str, str] = field(default_factory=dict)  # topic -> encoding
     with_info: bool = True
     bad_color_at: int | None = None  # index of a color message with a wrong size
+    #: Also write the streams as CompressedImage on TOPIC/compressed (png or jpeg) and
+    #: TOPIC/compressedDepth; with ``only_compressed`` the raw topics are left out.
+    compressed_color: str | None = None
+    compressed_depth: bool = False
+    only_compressed: bool = False
 
 
 def color_image(i: int, camera: CameraIntrinsics = CAMERA) -> np.ndarray:
@@ -203,24 +214,39 @@ def write_bag(path: Path, spec: BagSpec, fmt: str = "ros1") -> Path:
             ),
             "tf2_msgs/msg/TFMessage",
         )
+    Compressed = typestore.types["sensor_msgs/msg/CompressedImage"]
     for i, t_s in enumerate(times):
         fields = rgb_to_image(color_image(i), spec.color_encoding)
         if spec.bad_color_at == i:
             fields = type(fields)(**{**fields.__dict__, "data": fields.data[:-7]})
-        put(
-            t_s,
-            spec.color_topic,
-            _image(typestore, t_s, spec.camera_frame, fields),
-            "sensor_msgs/msg/Image",
-        )
         td = t_s + spec.depth_dt_s
-        dfields = depth_to_image(floor_depth_m(T_world_camera(td)), spec.depth_encoding)
-        put(
-            td,
-            spec.depth_topic,
-            _image(typestore, td, spec.camera_frame, dfields),
-            "sensor_msgs/msg/Image",
-        )
+        depth_m = floor_depth_m(T_world_camera(td))
+        dfields = depth_to_image(depth_m, spec.depth_encoding)
+        if not spec.only_compressed:
+            put(
+                t_s,
+                spec.color_topic,
+                _image(typestore, t_s, spec.camera_frame, fields),
+                "sensor_msgs/msg/Image",
+            )
+            put(
+                td,
+                spec.depth_topic,
+                _image(typestore, td, spec.camera_frame, dfields),
+                "sensor_msgs/msg/Image",
+            )
+        if spec.compressed_color:
+            fmt, data = rgb_to_compressed(color_image(i), spec.compressed_color)
+            msg = Compressed(
+                header=_header(typestore, t_s, spec.camera_frame), format=fmt, data=data
+            )
+            put(t_s, spec.color_topic + "/compressed", msg, "sensor_msgs/msg/CompressedImage")
+        if spec.compressed_depth:
+            fmt, data = depth_to_compressed(depth_m, spec.depth_encoding)
+            msg = Compressed(
+                header=_header(typestore, td, spec.camera_frame), format=fmt, data=data
+            )
+            put(td, spec.depth_topic + "/compressedDepth", msg, "sensor_msgs/msg/CompressedImage")
         if spec.with_info:
             put(
                 t_s,

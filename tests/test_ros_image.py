@@ -78,3 +78,27 @@ def test_camera_info_round_trip():
     cam = CameraIntrinsics(525.0, 526.0, 319.5, 239.5, 640, 480)
     f = camera_info_fields(cam)
     assert intrinsics_from_camera_info(f["K"], f["width"], f["height"], f["D"]) == cam
+
+
+def test_compressed_round_trips_and_errors():
+    from fallguard.io.ros_image import (
+        compressed_depth_to_m,
+        compressed_to_rgb,
+        depth_to_compressed,
+        rgb_to_compressed,
+    )
+
+    fmt, data = rgb_to_compressed(RGB, "png")
+    assert fmt == "bgr8; png compressed bgr8"
+    np.testing.assert_array_equal(compressed_to_rgb(fmt, data.tobytes()), RGB)
+    depth = np.array([[0.5, 1.0, np.nan], [2.0, 4.5, 9.0]], np.float32)
+    for enc, tol in (("16UC1", 5e-4), ("32FC1", 5e-3)):
+        fmt, data = depth_to_compressed(depth, enc)
+        back = compressed_depth_to_m(fmt, data)
+        np.testing.assert_allclose(back, depth, atol=tol, equal_nan=True)
+    with pytest.raises(InputError, match="cannot decode the compressed image"):
+        compressed_to_rgb("jpeg", b"\xff\xd8 not a jpeg")
+    with pytest.raises(InputError, match="PNG only"):
+        compressed_depth_to_m("16UC1; compressedDepth rvl", bytes(40))
+    with pytest.raises(InputError, match="cannot decode the compressedDepth PNG"):
+        compressed_depth_to_m("16UC1; compressedDepth png", bytes(40))

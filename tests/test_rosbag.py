@@ -172,3 +172,38 @@ def test_writer_round_trip_of_simulated_frames(tmp_path, fmt):
         valid = np.isfinite(orig.depth_m) & (orig.depth_m < 65.0)
         np.testing.assert_allclose(got.depth_m[valid], orig.depth_m[valid], atol=5.1e-4)
         assert got.intrinsics == orig.intrinsics
+
+
+@pytest.mark.parametrize("depth_encoding", ["16UC1", "32FC1"])
+def test_compressed_streams(tmp_path, depth_encoding):
+    """image_transport's compressed (PNG/JPEG) color and compressedDepth (PNG) depth."""
+    path = _bag(
+        tmp_path,
+        compressed_color="png",
+        compressed_depth=True,
+        only_compressed=True,
+        depth_encoding=depth_encoding,
+    )
+    src = RosbagSource(path)
+    assert src.color_topic == "/camera/color/image_raw/compressed"
+    assert src.depth_topic == "/camera/aligned_depth_to_color/image_raw/compressedDepth"
+    assert src.info_topic == "/camera/color/camera_info"
+    frames = list(src)
+    assert len(frames) == len(TIMES_S)
+    np.testing.assert_array_equal(frames[2].color, color_image(2))  # PNG is lossless
+    expected = floor_depth_m(T_world_camera(TIMES_S[2] + 0.004))
+    # 16UC1: whole mm; 32FC1: quantized inverse depth (coarser far away), as the transport.
+    tol = 5.1e-4 if depth_encoding == "16UC1" else 2e-3
+    valid = np.isfinite(expected) & (expected < 8.0)
+    np.testing.assert_allclose(frames[2].depth_m[valid], expected[valid], atol=tol)
+
+
+def test_raw_stream_preferred_over_its_compressed_copy(tmp_path):
+    path = _bag(tmp_path, compressed_color="jpeg", compressed_depth=True)
+    src = RosbagSource(path)
+    assert src.color_topic == "/camera/color/image_raw"
+    assert src.depth_topic == "/camera/aligned_depth_to_color/image_raw"
+    jpeg = RosbagSource(path, color_topic="/camera/color/image_raw/compressed")
+    frame = next(iter(jpeg))
+    diff = np.abs(frame.color.astype(int) - color_image(0).astype(int))
+    assert diff.mean() < 8.0  # lossy, but the same image

@@ -207,3 +207,98 @@ def camera_info_fields(intrinsics: CameraIntrinsics) -> dict[str, object]:
         "R": np.array([1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]),
         "P": np.array([fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0]),
     }
+
+
+# -- sensor_msgs/CompressedImage (image_transport "compressed" and "compressedDepth") -------
+
+#: Bytes before the PNG of a compressedDepth message: int32 format, float32 depthParam[2].
+COMPRESSED_DEPTH_HEADER_BYTES = 12
+
+
+def compressed_kind(fmt: str) -> str | None:
+    """``"color"``, ``"depth"`` or None for a CompressedImage ``format`` string."""
+    f = fmt.lower()
+    if "compresseddepth" in f:
+        return "depth" if f.startswith(("16uc1", "32fc1", "mono16")) else None
+    if "jpeg" in f or "jpg" in f or "png" in f or f in ("", "rgb8", "bgr8"):
+        return "color"
+    return None
+
+
+def compressed_to_rgb(fmt: str, data: Any, *, source: str = "image") -> np.ndarray:
+    """A ``compressed`` (JPEG/PNG) color CompressedImage as (H, W, 3) uint8 RGB."""
+    if compressed_kind(fmt) != "color":
+        raise InputError(source, f"unsupported compressed color format {fmt!r}")
+    image = cv2.imdecode(_as_bytes(data), cv2.IMREAD_COLOR)
+    if image is None:
+        raise InputError(source, f"cannot decode the compressed image ({fmt!r})")
+    # image_transport compresses bgr8 (the usual case, "... compressed bgr8"); an image
+    # stored as "compressed rgb8" already has RGB in OpenCV's BGR slots.
+    if "compressed rgb8" in fmt.lower():
+        return np.ascontiguousarray(image)
+    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+
+
+def compressed_depth_to_m(fmt: str, data: Any, *, source: str = "depth") -> np.ndarray:
+    """A ``compressedDepth`` (PNG) CompressedImage as (H, W) float32 metres, NaN invalid.
+
+    ``16UC1``: the PNG holds millimetres. ``32FC1``: it holds quantized inverse depth,
+    ``value = depthQuantA / depth_m + depthQuantB`` (0 = invalid), with the two
+    parameters in the 12-byte header before the PNG.
+    """
+    f = fmt.lower()
+    if compressed_kind(fmt) != "depth" or "rvl" in f:
+        raise InputError(source, f"unsupported compressedDepth format {fmt!r} (PNG only)")
+    buf = _as_bytes(data)
+    if buf.size <= COMPRESSED_DEPTH_HEADER_BYTES:
+        raise InputError(source, f"compressedDepth data has only {buf.size} bytes")
+    quant_a, quant_b = np.frombuffer(buf[4:COMPRESSED_DEPTH_HEADER_BYTES].tobytes(), "<f4")
+    values = cv2.imdecode(buf[COMPRESSED_DEPTH_HEADER_BYTES:], cv2.IMREAD_UNCHANGED)
+    if values is None or values.ndim != 2 or values.dtype != np.uint16:
+        raise InputError(source, f"cannot decode the compressedDepth PNG ({fmt!r})")
+    if f.startswith("32fc1"):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            depth_m = (quant_a / (values.astype(np.float32) - quant_b)).astype(np.float32)
+        depth_m[values == 0] = np.nan
+    else:
+        depth_m = values.astype(np.float32) * np.float32(DEPTH_ENCODINGS["16UC1"][1])
+    depth_m[~np.isfinite(depth_m) | (depth_m <= 0)] = np.nan
+    return depth_m
+
+
+def depth_to_compressed(depth_m: np.ndarray, encoding: str = "16UC1") -> tuple[str, np.ndarray]:
+    """``(format, data)`` of a compressedDepth PNG message (16UC1 mm or 32FC1 inverse depth)."""
+    header = np.zeros(3, "<i4")
+    if encoding == "16UC1":
+        mm = np.nan_to_num(np.asarray(depth_m, np.float64) * 1000.0, nan=0.0)
+        values = np.clip(np.round(mm), 0, 65535).astype(np.uint16)
+        hdr = header.view(np.uint8)
+    elif encoding == "32FC1":
+        # compressed_depth_image_transport's defaults: depth_max 10 m, quantization 100.
+        depth_max_m, quantization = 10.0, 100.0
+        quant_a = np.float32(quantization * (quantization + 1.0))
+        quant_b = np.float32(1.0 - quant_a / depth_max_m)
+        d = np.asarray(depth_m, np.float32)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            v = quant_a / d + quant_b
+        v[~np.isfinite(d) | (d <= 0) | (d > depth_max_m)] = 0
+        values = np.clip(np.round(v), 0, 65535).astype(np.uint16)
+        params = np.array([quant_a, quant_b], "<f4").view(np.uint8)
+        hdr = np.concatenate([header[:1].view(np.uint8), params])
+    else:
+        raise InputError("encoding", f"can only write 16UC1 or 32FC1, not {encoding!r}")
+    ok, png = cv2.imencode(".png", values)
+    if not ok:
+        raise InputError("depth", "PNG encoding failed")
+    return f"{encoding}; compressedDepth png", np.concatenate([hdr, png.reshape(-1)])
+
+
+def rgb_to_compressed(rgb: np.ndarray, fmt: str = "png") -> tuple[str, np.ndarray]:
+    """``(format, data)`` of a color CompressedImage (``png`` lossless or ``jpeg``)."""
+    ext = {"png": ".png", "jpeg": ".jpg"}.get(fmt)
+    if ext is None:
+        raise InputError("format", f"can only write png or jpeg, not {fmt!r}")
+    ok, buf = cv2.imencode(ext, cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+    if not ok:
+        raise InputError("color", f"{fmt} encoding failed")
+    return f"bgr8; {fmt} compressed bgr8", buf.reshape(-1)

@@ -2,8 +2,10 @@
 
 Read with the pure-Python ``rosbags`` library (no ROS installation needed):
 
-- color ``sensor_msgs/Image`` (``rgb8``, ``bgr8``, ``rgba8``, ``bgra8``),
-- depth registered to color (``16UC1`` millimetres, ``32FC1`` metres),
+- color ``sensor_msgs/Image`` (``rgb8``, ``bgr8``, ``rgba8``, ``bgra8``), or
+  ``sensor_msgs/CompressedImage`` (image_transport ``compressed``: JPEG/PNG),
+- depth registered to color (``16UC1`` millimetres, ``32FC1`` metres), or
+  ``compressedDepth`` (PNG) CompressedImage,
 - ``sensor_msgs/CameraInfo`` (intrinsics of the color camera),
 - ``/tf`` and ``/tf_static`` (the camera's world pose at each image time, interpolated).
 
@@ -27,6 +29,9 @@ import numpy as np
 from fallguard.errors import InputError
 from fallguard.frame import CameraIntrinsics, Frame
 from fallguard.io.ros_image import (
+    compressed_depth_to_m,
+    compressed_kind,
+    compressed_to_rgb,
     encoding_kind,
     image_to_depth_m,
     image_to_rgb,
@@ -202,14 +207,15 @@ class RosbagSource:
             topics = by_type.setdefault(conn.msgtype, [])
             if conn.topic not in topics:
                 topics.append(conn.topic)
-        image_topics = sorted(by_type.get(IMAGE_TYPE, []))
+        raw_topics = set(by_type.get(IMAGE_TYPE, []))
+        compressed_topics = set(by_type.get(COMPRESSED_IMAGE_TYPE, []))
+        image_topics = sorted(raw_topics | compressed_topics)
         if not image_topics:
-            compressed = by_type.get(COMPRESSED_IMAGE_TYPE)
-            hint = f" (CompressedImage topics {compressed} are not supported)" if compressed else ""
-            raise InputError(self.path, f"no sensor_msgs/Image topic in the bag{hint}")
+            raise InputError(self.path, "no sensor_msgs/Image or CompressedImage topic in the bag")
+        self._compressed = compressed_topics
 
-        def check(topic: str, kind: str, candidates: list[str], msgtype: str) -> str:
-            if topic not in by_type.get(msgtype, []):
+        def check(topic: str, kind: str, candidates: list[str], *msgtypes: str) -> str:
+            if not any(topic in by_type.get(t, []) for t in msgtypes):
                 raise InputError(
                     self.path,
                     f"{kind} topic {topic!r} not in the bag (candidates: "
@@ -220,30 +226,42 @@ class RosbagSource:
         kinds: dict[str, str | None] = {}
         for topic in image_topics:
             first = self._first_message(reader, self._connections(reader, topic))
-            kinds[topic] = encoding_kind(first.encoding) if first is not None else None
+            if first is None:
+                kinds[topic] = None
+            elif topic in compressed_topics:
+                kinds[topic] = compressed_kind(first.format)
+            else:
+                kinds[topic] = encoding_kind(first.encoding)
         colors = [t for t in image_topics if kinds[t] == "color"]
         depths = [t for t in image_topics if kinds[t] == "depth"]
 
+        def prefer_raw(candidates: list[str]) -> list[str]:
+            # A stream recorded both raw and compressed: the raw one is exact.
+            raw = [t for t in candidates if t in raw_topics]
+            return raw if raw and len(raw) < len(candidates) else candidates
+
+        image_types = (IMAGE_TYPE, COMPRESSED_IMAGE_TYPE)
         if color_topic is not None:
-            self.color_topic = check(color_topic, "color", colors, IMAGE_TYPE)
+            self.color_topic = check(color_topic, "color", colors, *image_types)
         else:
-            self.color_topic = self._pick("color", colors, "--color-topic")
+            self.color_topic = self._pick("color", prefer_raw(colors), "--color-topic")
         if depth_topic is not None:
-            self.depth_topic: str | None = check(depth_topic, "depth", depths, IMAGE_TYPE)
+            self.depth_topic: str | None = check(depth_topic, "depth", depths, *image_types)
         elif not depths:
             log.warning("%s: no depth image topic; frames are color-only", self.path)
             self.depth_topic = None
         else:
             aligned = [t for t in depths if any(h in t for h in ALIGNED_DEPTH_HINTS)]
-            pool = aligned if len(depths) > 1 and len(aligned) == 1 else depths
-            self.depth_topic = self._pick("depth", pool, "--depth-topic")
+            pool = aligned if len(depths) > 1 and aligned else depths
+            self.depth_topic = self._pick("depth", prefer_raw(pool), "--depth-topic")
 
         infos = sorted(by_type.get(CAMERA_INFO_TYPE, []))
         if info_topic is not None:
             self.info_topic: str | None = check(info_topic, "camera_info", infos, CAMERA_INFO_TYPE)
         else:
             # The color camera's own info lives beside its image topic.
-            sibling = self.color_topic.rsplit("/", 1)[0] + "/camera_info"
+            base = self.color_topic.removesuffix("/compressed")
+            sibling = base.rsplit("/", 1)[0] + "/camera_info"
             if sibling in infos:
                 self.info_topic = sibling
             elif len(infos) <= 1:
@@ -424,24 +442,30 @@ class RosbagSource:
         stamp_ns = _stamp_ns(msg)
         frame_id = f"{stamp_ns // 1_000_000_000}.{stamp_ns % 1_000_000_000:09d}"
         where = f"{self.path}:{self.color_topic}@{frame_id}"
-        color = image_to_rgb(
-            msg.encoding, int(msg.height), int(msg.width), int(msg.step), msg.data, source=where
-        )
+        if conn.msgtype == COMPRESSED_IMAGE_TYPE:
+            color = compressed_to_rgb(msg.format, msg.data, source=where)
+        else:
+            color = image_to_rgb(
+                msg.encoding, int(msg.height), int(msg.width), int(msg.step), msg.data, source=where
+            )
         depth_m = None
         pair_dt_s = None
         if depth_msg is not None:
             dconn, draw = depth_msg
             dmsg = reader.deserialize(draw, dconn.msgtype)
             dwhere = f"{self.path}:{self.depth_topic}@{frame_id}"
-            depth_m = image_to_depth_m(
-                dmsg.encoding,
-                int(dmsg.height),
-                int(dmsg.width),
-                int(dmsg.step),
-                dmsg.data,
-                bool(dmsg.is_bigendian),
-                source=dwhere,
-            )
+            if dconn.msgtype == COMPRESSED_IMAGE_TYPE:
+                depth_m = compressed_depth_to_m(dmsg.format, dmsg.data, source=dwhere)
+            else:
+                depth_m = image_to_depth_m(
+                    dmsg.encoding,
+                    int(dmsg.height),
+                    int(dmsg.width),
+                    int(dmsg.step),
+                    dmsg.data,
+                    bool(dmsg.is_bigendian),
+                    source=dwhere,
+                )
             if depth_m.shape != color.shape[:2]:
                 raise InputError(
                     dwhere,

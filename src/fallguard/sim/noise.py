@@ -137,7 +137,7 @@ class NoiseModel:
             if self.quantization:
                 step = self.quantization_step_m(out)
                 sigma = np.sqrt(np.maximum(sigma**2 - step**2 / 12.0, 0.0))
-            out = out + rng.standard_normal(z.shape) * sigma
+            out = out + rng.standard_normal(z.shape, dtype=np.float32) * sigma
         if self.quantization:
             fb = self.sensor_focal_px * self.baseline_m
             with np.errstate(divide="ignore", invalid="ignore"):

@@ -15,6 +15,15 @@ import numpy as np
 T_MIN = 1e-6
 
 
+def dot3(a: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``a @ v`` for points ``a`` (..., 3) and one vector ``v`` (3,), written out.
+
+    A matrix-vector product goes to BLAS, whose threads make it many times slower than
+    these three multiply-adds on a loaded 2-core machine.
+    """
+    return a[..., 0] * v[0] + a[..., 1] * v[1] + a[..., 2] * v[2]
+
+
 def _rowdot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Dot products along the last axis, broadcasting (3,) against (N, 3)."""
     return np.sum(a * b, axis=-1)
@@ -29,9 +38,9 @@ def _first_positive(t_a: np.ndarray, t_b: np.ndarray) -> np.ndarray:
 
 def plane(origin: np.ndarray, dirs: np.ndarray, normal: np.ndarray, offset_m: float) -> np.ndarray:
     """Plane ``normal . p + offset_m = 0``."""
-    denom = dirs @ normal
+    denom = dot3(dirs, normal)
     with np.errstate(divide="ignore", invalid="ignore"):
-        t = -(origin @ normal + offset_m) / denom
+        t = -(dot3(origin, normal) + offset_m) / denom
     return np.where(np.isfinite(t) & (t > T_MIN), t, np.inf)
 
 
@@ -111,8 +120,8 @@ def cylinder(
     length = float(np.linalg.norm(axis))
     a_hat = axis / length
     w = origin - p0
-    d_ax = dirs @ a_hat
-    w_ax = w @ a_hat
+    d_ax = dot3(dirs, a_hat)
+    w_ax = dot3(w, a_hat)
     d_perp = dirs - d_ax[:, None] * a_hat
     w_perp = w - np.asarray(w_ax)[..., None] * a_hat
     A = np.einsum("ij,ij->i", d_perp, d_perp)
@@ -149,5 +158,5 @@ def rotation_z(yaw_deg: float) -> np.ndarray:
 def closest_on_segment(points: np.ndarray, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
     """Closest points on segment p0-p1 to each of ``points`` (N, 3)."""
     seg = p1 - p0
-    s = np.clip(((points - p0) @ seg) / float(seg @ seg), 0.0, 1.0)
+    s = np.clip(dot3(points - p0, seg) / float(seg @ seg), 0.0, 1.0)
     return p0 + s[:, None] * seg

@@ -25,6 +25,7 @@ from fallguard.geometry import (
     transform_points,
 )
 from fallguard.sim.noise import NoiseModel
+from fallguard.sim.raycast import dot3
 from fallguard.sim.scene import Plane, Primitive, Scene
 from fallguard.sim.textures import Photo, sample_bilinear
 
@@ -386,10 +387,10 @@ def _cast_shadows(
         p = points_world[y0:y1, x0:x1]
         n = normals_world[y0:y1, x0:x1]
         a, b, s = corners @ e1, corners @ e2, corners @ to_light
-        pa, pb = p @ e1, p @ e2
+        pa, pb = dot3(p, e1), dot3(p, e2)
         cand = (ids[y0:y1, x0:x1] > 0) & (ids[y0:y1, x0:x1] != idx) & ~shadow[y0:y1, x0:x1]
         cand &= (pa >= a.min()) & (pa <= a.max()) & (pb >= b.min()) & (pb <= b.max())
-        cand &= (p @ to_light < s.max()) & (n @ to_light > 0)
+        cand &= (dot3(p, to_light) < s.max()) & (dot3(n, to_light) > 0)
         if not cand.any():
             continue
         o = p[cand] + _SHADOW_BIAS_M * n[cand]
@@ -527,14 +528,14 @@ def render(
             )
         else:
             albedo = tex.sample(surf.uv, surf.face, surf.face_size_m)
-        lambert = np.clip(surf.normal @ to_light, 0.0, None)
+        lambert = np.clip(dot3(surf.normal, to_light), 0.0, None)
         in_shadow = shadowed[y0:y1, x0:x1][m]
         lambert = np.where(in_shadow, lambert * (1.0 - scene.light.shadow_strength), lambert)
         shade = scene.light.ambient + scene.light.diffuse * lambert
         s = float(tex.shading)
         rgb = albedo * (1.0 - s + s * shade)[:, None].astype(np.float32)
         color[y0:y1, x0:x1][m] = rgb
-        albedo_luma[y0:y1, x0:x1][m] = albedo @ luma_weights
+        albedo_luma[y0:y1, x0:x1][m] = dot3(albedo, luma_weights)
         dn = ray_norm[y0:y1, x0:x1][m]
         cos_inc[y0:y1, x0:x1][m] = np.abs(np.einsum("ij,ij->i", surf.normal, d)) / dn
         visible_sum[idx] = points.sum(axis=0)

@@ -154,7 +154,7 @@ class Plane(Primitive):
     def surface(self, points, dirs):
         n, e1, e2, _ = self._frame()
         rel = points - np.asarray(self.point_m)
-        uv = np.stack([rel @ e1, rel @ e2], axis=1)
+        uv = np.stack([raycast.dot3(rel, e1), raycast.dot3(rel, e2)], axis=1)
         # Every ray that hits an infinite plane comes from the same side of it.
         if len(dirs) and float(dirs[0] @ n) > 0:
             n = -n
@@ -463,7 +463,7 @@ class Cylinder(Primitive):
         axis = p1 - p0
         length = float(np.linalg.norm(axis))
         a = axis / length
-        s = (points - p0) @ a
+        s = raycast.dot3(points - p0, a)
         radial = points - p0 - s[:, None] * a
         rdist = np.linalg.norm(radial, axis=1)
         # The face whose defining equation the hit point satisfies best.
@@ -474,7 +474,8 @@ class Cylinder(Primitive):
         e1 = helper - (helper @ a) * a
         e1 /= np.linalg.norm(e1)
         e2 = np.cross(a, e1)
-        ang = (np.arctan2(radial @ e2, radial @ e1) / (2 * np.pi)) % 1.0
+        r1, r2 = raycast.dot3(radial, e1), raycast.dot3(radial, e2)
+        ang = (np.arctan2(r2, r1) / (2 * np.pi)) % 1.0
         with np.errstate(invalid="ignore", divide="ignore"):
             normal = radial / rdist[:, None]
         normal = np.where(np.isfinite(normal), normal, a)
@@ -484,7 +485,7 @@ class Cylinder(Primitive):
         face[on_top], face[on_bottom] = 1, 2
         uv = np.stack([ang, 1.0 - s / length], axis=1)
         cap_uv = np.stack(
-            [(radial @ e1) / (2 * self.radius_m) + 0.5, (radial @ e2) / (2 * self.radius_m) + 0.5],
+            [r1 / (2 * self.radius_m) + 0.5, r2 / (2 * self.radius_m) + 0.5],
             1,
         )
         caps = on_top | on_bottom

@@ -203,3 +203,21 @@ def test_round_trip_through_the_frame_folder_reader(tmp_path, exact_paper):
     again = GroundTruth.from_json(truth.to_json(), truth.instance_id)
     np.testing.assert_allclose(again.floor_normal_camera, truth.floor_normal_camera)
     assert again.floor_plane().camera_height_m == pytest.approx(1.1)
+
+
+def test_cli_output_read_back_agrees_with_its_ground_truth_within_1cm(tmp_path):
+    """Issue 2's check end to end: `fallguard sim` + the PNG reader + the written truth."""
+    from fallguard.cli import main as cli_main
+
+    assert cli_main(["sim", "paper_scene", "--no-noise", "--out", str(tmp_path)]) == 0
+    frame = FrameFolderSource(tmp_path)[0]
+    truth = read_ground_truth(tmp_path / "paper_scene_gt.json")
+    pts = backproject(frame.depth_m, frame.intrinsics)
+    objects = truth.objects()
+    assert len(objects) == 5
+    for inst in objects:
+        mask = truth.instance_id == inst.id
+        ys, xs = np.nonzero(mask)
+        assert inst.bbox_px == (xs.min(), ys.min(), xs.max() + 1, ys.max() + 1)
+        mean = pts[mask].astype(np.float64).mean(axis=0)
+        assert np.linalg.norm(mean - inst.visible_centroid_camera_m) < 0.01, inst.name

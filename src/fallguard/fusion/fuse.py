@@ -6,10 +6,10 @@ A depth object and an RGB detection are the same object when their pixel boxes
 overlap (intersection over the *smaller* box >= ``min_box_overlap``: the depth box
 misses the part of the object inside the floor margin, and the RGB box holds some
 floor, so plain IoU understates the match) and their 3D positions are within
-``max_distance_m`` (RGB: segmented box-centre position; depth: centroid), or of a big
-object's size (``extent_distance_factor`` times its larger box side). When the RGB
-detection has no 3D position, the box overlap alone decides, with the stricter
-``min_box_overlap_no_3d``. Each depth object joins its best RGB detection (highest
+``max_distance_m`` (RGB: segmented box-centre position; depth: centroid), or, for
+furniture, of the object's size (``extent_distance_factor`` times its larger box side).
+When the RGB detection has no 3D position, the box overlap alone decides, with the
+stricter ``min_box_overlap_no_3d``. Each depth object joins its best RGB detection (highest
 overlap, weighted by 3D closeness); one detection may absorb several depth pieces of
 the same object (a cat split at its legs, a chair's seat and wheels). Before matching,
 RGB detections of different classes on the same object (IoU >= ``duplicate_iou``, left
@@ -58,7 +58,10 @@ class FusionConfig:
     max_distance_m : float
         Largest 3D distance between the two positions of one object ...
     extent_distance_factor : float
-        ... or, for a big object, this fraction of its larger box side in metres.
+        ... or, for the ``extent_categories`` (furniture), this fraction of its larger box
+        side in metres.
+    extent_categories : tuple of str
+        Ontology categories of big multi-part objects.
     duplicate_iou : float
         RGB boxes overlapping by this IoU are the same object (different classes).
     classifier_override_probability : float
@@ -70,6 +73,7 @@ class FusionConfig:
     min_box_overlap_no_3d: float = 0.6
     max_distance_m: float = 0.35
     extent_distance_factor: float = 0.6
+    extent_categories: tuple[str, ...] = ("furniture",)
     duplicate_iou: float = 0.7
     classifier_override_probability: float = 0.6
 
@@ -183,10 +187,12 @@ def dedupe_detections(
 
 def _allowed_distance_m(rgb: LocalizedDetection, cfg: FusionConfig) -> float:
     """3D distance within which a depth piece can belong to this detection: the fixed
-    ``max_distance_m``, or more for a big object (a chair's wheels are far from the point
-    at its box centre), ``extent_distance_factor`` times its larger box side in metres."""
+    ``max_distance_m``, or for big multi-part objects (furniture: a chair's wheels are far
+    from the point at its box centre) ``extent_distance_factor`` times its larger box side
+    in metres. Other classes keep the fixed distance, so that a wrong image-filling box
+    (an "aeroplane" over the whole floor) cannot swallow the objects inside it."""
     allowed = cfg.max_distance_m
-    if rgb.size_m is not None:
+    if rgb.size_m is not None and category_of(rgb.detection.class_name) in cfg.extent_categories:
         side = np.asarray(rgb.size_m[:2], dtype=np.float64)
         if np.isfinite(side).any():
             allowed = max(allowed, cfg.extent_distance_factor * float(np.nanmax(side)))

@@ -497,3 +497,33 @@ def test_node_restart_reloads_live_hazards(node, sim_frames, rospy):
     with rec.lock:
         new_alarms = [a for m in rec.alarms[n_alarms:] for a in m["alarms"]]
     assert all(a["track_id"] != book_id for a in new_alarms)  # already alarmed before
+
+
+def test_node_clears_a_hazard_whose_place_is_seen_empty(node):
+    """The book is taken away: after 3 views of the empty floor there (the config's M),
+    it is cleared; the markers drop it and the history says so."""
+    from fallguard.sim import empty_floor_scene, render
+
+    book_id = node.get("book_id")
+    assert book_id is not None, "needs test_node_publishes_hazards_markers_and_alarms"
+    rec, robot = node["recorder"], node["robot"]
+    docs = []
+    for i in range(3):
+        frame = render(empty_floor_scene(), seed=20 + i)[0]
+        doc = rec.wait_for_frame(robot.publish(frame))
+        assert doc is not None, node["log"].read_text()[-3000:]
+        docs.append(doc)
+    cleared_at = [
+        [e["track_id"] for e in d["tracking"]["events"] if e["kind"] == "cleared"] for d in docs
+    ]
+    assert book_id not in cleared_at[0] + cleared_at[1] and book_id in cleared_at[2]
+    assert book_id not in {t["track_id"] for t in docs[-1]["tracking"]["tracks"]}
+    time.sleep(0.3)
+    with rec.lock:
+        markers = rec.markers[-1].markers
+    assert markers[0].action == 3 and book_id not in {m.id for m in markers[1:]}
+    db = sqlite3.connect(node["db"])
+    status = db.execute("SELECT status FROM hazards WHERE track_id = ?", (book_id,)).fetchone()
+    kinds = [k for (k,) in db.execute("SELECT kind FROM events WHERE track_id = ?", (book_id,))]
+    db.close()
+    assert status == ("cleared",) and kinds[-1] == "cleared"

@@ -367,6 +367,9 @@ class RoundedBox(Box):
     box) to 1 (``roundness`` 1, the inscribed ellipsoid).
 
     Faces: 0-5 the flat parts of the box's faces (as :class:`Box`), 6 the rounded part.
+    Its size and its extent along its own axes are the box's; its bounding box in other
+    frames is taken as the plain box's (a slight overestimate of the rounded corners
+    unless the frame's axes are the box's, e.g. world axes at yaw 0 or 90 deg).
     """
 
     roundness: float = 0.5

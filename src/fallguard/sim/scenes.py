@@ -66,9 +66,10 @@ def paper_scene(**overrides: Any) -> Scene:
     """The paper's arranged test scene, in a 4.6 x 3.2 m room.
 
     A wooden floor, walls, a sofa against the front wall and a cabinet and an armchair
-    against the side walls; on the floor in front of the robot (1.0-2.3 m): a big and a
-    small cat (real photos on ellipsoid proxies), a 2 cm hardback book, and a 5 cm tall
-    white power adapter with its cord lying on the floor.
+    against the side walls; on the floor in front of the robot (1.0-2.3 m): a big cat
+    (0.45 x 0.25 x 0.30 m) and a smaller one (0.38 x 0.21 x 0.26 m), both scikit-image's
+    ``chelsea`` photo on rounded-box proxies; a 2 cm hardback book; and a 5 cm tall white
+    power adapter with its cord (a tube of 3.5 mm radius) lying on the floor.
 
     Keyword overrides: ``camera_height_m`` (1.1), ``camera_pitch_deg`` (40),
     ``camera_x_m``, ``camera_y_m``, ``camera_yaw_deg`` (0), ``intrinsics``, ``light``,

@@ -43,49 +43,54 @@ def floor_basis(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _measure(
     frame: Frame,
-    floor: FloorPlane,
-    mask: np.ndarray,
+    heights_m: np.ndarray,
+    rays_x: np.ndarray,
+    rays_y: np.ndarray,
+    crop: np.ndarray,
     ys: slice,
     xs: slice,
     obj_id: int,
     e1: np.ndarray,
     e2: np.ndarray,
 ) -> DepthObject:
-    crop = mask[ys, xs]
-    depth = frame.depth_m[ys, xs]
-    intr = frame.intrinsics
-    vv, uu = np.nonzero(crop)
-    z = depth[vv, uu].astype(np.float64)
-    u = uu + xs.start
-    v = vv + ys.start
-    pts = np.stack(
-        [(u - intr.cx_px) * z / intr.fx_px, (v - intr.cy_px) * z / intr.fy_px, z], axis=1
-    )
-    n = floor.normal_camera
-    h = pts @ n + floor.offset_camera_m
+    """Measure one object given its mask ``crop`` inside the pixel box (ys, xs).
+
+    ``heights_m`` (H, W) are heights above the floor; ``rays_x`` (W,), ``rays_y`` (H,)
+    are ``(u - cx) / fx`` and ``(v - cy) / fy``.
+    """
+    z = frame.depth_m[ys, xs][crop]
+    x = (frame.depth_m[ys, xs] * rays_x[None, xs])[crop]
+    y = (frame.depth_m[ys, xs] * rays_y[ys, None])[crop]
+    h = heights_m[ys, xs][crop]
     bottom, robust_top, top = (
-        float(x)
-        for x in np.percentile(h, [_BOTTOM_PERCENTILE, _HEIGHT_TEST_PERCENTILE, _TOP_PERCENTILE])
+        float(q)
+        for q in np.percentile(h, [_BOTTOM_PERCENTILE, _HEIGHT_TEST_PERCENTILE, _TOP_PERCENTILE])
     )
-    a, b = pts @ e1, pts @ e2
-    xy = np.stack([a, b], axis=1).astype(np.float32)
-    # A few thousand points give the same hull within millimetres, at a fraction of the cost.
-    hull = cv2.convexHull(
-        np.ascontiguousarray(xy[:: max(1, len(xy) // _HULL_MAX_POINTS)])
-    )  # the rectangle and the area need only the hull
+    # Footprint: the points projected on the floor's two in-plane axes. A few thousand
+    # points give the same hull within millimetres, at a fraction of the cost.
+    step = max(1, len(z) // _HULL_MAX_POINTS)
+    xs_, ys_, zs_ = x[::step], y[::step], z[::step]
+    xy = np.empty((len(zs_), 2), dtype=np.float32)
+    xy[:, 0] = xs_ * np.float32(e1[0]) + ys_ * np.float32(e1[1]) + zs_ * np.float32(e1[2])
+    xy[:, 1] = xs_ * np.float32(e2[0]) + ys_ * np.float32(e2[1]) + zs_ * np.float32(e2[2])
+    hull = cv2.convexHull(xy)  # the rectangle and the area need only the hull
     (_, _), (len1, len2), _ = cv2.minAreaRect(hull)
     length, width = max(len1, len2), min(len1, len2)
     area = float(cv2.contourArea(hull))
-    centroid = pts.mean(axis=0)
-    colors = frame.color[ys, xs][vv, uu]
+    centroid = np.array(
+        [x.mean(dtype=np.float64), y.mean(dtype=np.float64), z.mean(dtype=np.float64)]
+    )
+    colors = frame.color[ys, xs][crop]
     world = (
         transform_points(frame.T_world_camera, centroid)
         if frame.T_world_camera is not None
         else None
     )
+    mask = np.zeros(frame.depth_m.shape, dtype=bool)
+    mask[ys, xs] = crop
     return DepthObject(
         mask=mask,
-        bbox_px=(int(u.min()), int(v.min()), int(u.max()) + 1, int(v.max()) + 1),
+        bbox_px=(xs.start, ys.start, xs.stop, ys.stop),
         centroid_camera_m=centroid,
         centroid_world_m=world,
         extent_m=np.array([length, width, top - bottom]),
@@ -185,17 +190,23 @@ def detect_obstacles(
     full[~above_full[R0:R1, C0:C1]] = 0
 
     e1, e2 = floor_basis(n)
+    intr = frame.intrinsics
+    rays_x = (np.arange(depth.shape[1], dtype=np.float32) - np.float32(intr.cx_px)) / np.float32(
+        intr.fx_px
+    )
+    rays_y = (np.arange(depth.shape[0], dtype=np.float32) - np.float32(intr.cy_px)) / np.float32(
+        intr.fy_px
+    )
     objects: list[DepthObject] = []
     for k, sl in enumerate(ndimage.find_objects(full), start=1):
         if sl is None:
             continue
+        crop = full[sl] == k
+        if int(np.count_nonzero(crop)) < config.min_object_points:
+            continue
         ys = slice(sl[0].start + R0, sl[0].stop + R0)
         xs = slice(sl[1].start + C0, sl[1].stop + C0)
-        mask = np.zeros(depth.shape, dtype=bool)
-        mask[ys, xs] = full[sl] == k
-        if int(np.count_nonzero(mask[ys, xs])) < config.min_object_points:
-            continue
-        obj = _measure(frame, floor, mask, ys, xs, k, e1, e2)
+        obj = _measure(frame, h_full, rays_x, rays_y, crop, ys, xs, k, e1, e2)
         size = max(float(obj.extent_m.max()), 0.0)
         if (
             obj.extra["robust_top_height_m"] < config.min_object_height_m

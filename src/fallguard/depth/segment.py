@@ -27,7 +27,6 @@ import functools
 
 import cv2
 import numpy as np
-from scipy import ndimage
 
 from fallguard.depth.config import DepthConfig
 
@@ -268,16 +267,22 @@ def grow_regions(
     labels = remap[labels]
     todo = candidate & (labels == 0)
     if n and todo.any():
-        dist, (ri, ci) = ndimage.distance_transform_edt(labels == 0, return_indices=True)
-        z = depth_m
+        # Nearest seed pixel of every pixel: OpenCV numbers the seeds (zeros of the
+        # source) in raster order, so its label image indexes the seeds' flat positions.
+        seeds = labels > 0
+        dist, nearest = cv2.distanceTransformWithLabels(
+            (~seeds).view(np.uint8), cv2.DIST_L2, 5, labelType=cv2.DIST_LABEL_PIXEL
+        )
+        seed_pos = np.flatnonzero(seeds)
+        rr, cc = np.nonzero(todo)
+        src = seed_pos[nearest[rr, cc] - 1]
+        zn = depth_m.ravel()[src]
+        d = dist[rr, cc]
         step = np.float32(np.tan(np.radians(config.max_incidence_deg)) / fx_px)
-        zn = z[ri, ci]
         with np.errstate(invalid="ignore"):
-            thr = (zn * step + np.float32(config.jump_k_sigma) * config.sigma_z_m(zn)) * dist
-            ok = (
-                todo
-                & (dist <= config.smooth_window_px + config.crease_step_px)
-                & (np.abs(z - zn) <= thr)
+            thr = (zn * step + np.float32(config.jump_k_sigma) * config.sigma_z_m(zn)) * d
+            ok = (d <= config.smooth_window_px + config.crease_step_px) & (
+                np.abs(depth_m[rr, cc] - zn) <= thr
             )
-        labels[ok] = labels[ri[ok], ci[ok]]
+        labels[rr[ok], cc[ok]] = labels.ravel()[src[ok]]
     return labels, n

@@ -6,7 +6,9 @@ asked for (``fallguard eval segmentation --method open3d``, ``fallguard bench de
 
 The cloud is the full-resolution organized cloud without invalid points (every pixel
 keeps its index, so clusters map back to pixel masks exactly); no downsampling, as in
-the standard recipe. Parameters were tuned on the mOSD frames (see the README).
+the standard recipe. Parameters were tuned on the 78 mOSD frames by
+``tools/tune_open3d.py`` (grid over plane distance 0.005-0.02 m, DBSCAN eps 0.005-0.02 m,
+min points 5-20): best F1 at 0.01 m / 0.0075 m / 20 points.
 """
 
 from __future__ import annotations
@@ -33,8 +35,8 @@ class Open3DParams:
 
     plane_distance_m: float = 0.01
     ransac_iterations: int = 1000
-    cluster_eps_m: float = 0.01
-    cluster_min_points: int = 10
+    cluster_eps_m: float = 0.0075
+    cluster_min_points: int = 20
     min_cluster_points: int = 150
     seed: int = 0
 

@@ -158,6 +158,27 @@ def test_a_detection_resets_the_empty_count():
     assert len(hm.tracks) == 1 and hm.tracks[0].empty_count == 2
 
 
+def test_a_view_of_something_standing_there_resets_the_empty_count():
+    hm = HazardMap(CFG)
+    for i in range(3):
+        hm.update([hazard()], frame_from(t_s=i))
+    still_there = frame_from(depth_m=depth_with_object_at(SHOE_AT))
+    away = frame_from(head_camera_pose(1.2, 35.0, yaw_deg=180.0))
+    views = []
+    for frame in [frame_from(), frame_from(), still_there, frame_from(), away, frame_from()]:
+        res = hm.update([], frame)
+        views.append((res.views[1], hm.tracks[0].empty_count if hm.tracks else None))
+    assert views == [
+        (View.EMPTY, 1),
+        (View.EMPTY, 2),
+        (View.NOT_FLOOR, 0),
+        (View.EMPTY, 1),
+        (View.OUT_OF_VIEW, 1),
+        (View.EMPTY, 2),
+    ]
+    assert kinds(hm.update([], frame_from()).events) == ["cleared"]
+
+
 def test_kept_when_out_of_view_occluded_or_object_still_there():
     hm = HazardMap(CFG)
     for i in range(3):

@@ -14,8 +14,9 @@ Per frame (:meth:`HazardMap.update`):
 3. An unmatched track whose place is *seen empty* in this frame (in the image, in
    front of the camera and within range, depth valid there, nothing in front of it,
    and the surface seen there is floor) counts one empty view; after
-   ``clear_after_empty_views`` consecutive ones it is ``cleared``. A track out of view
-   or occluded keeps its count: out of sight is not gone.
+   ``clear_after_empty_views`` of them it is ``cleared``. A view showing something
+   standing there (not floor) resets the count; a track out of view or occluded keeps
+   its count: out of sight is not gone.
 
 Every change of a frame goes to the :class:`HazardStore` in one transaction, and a new
 map on the same store continues with its live hazards.
@@ -283,6 +284,11 @@ class HazardMap:
                 changed.add(tid)
                 if st.track.empty_count >= cfg.clear_after_empty_views:
                     cleared.append(self._clear(tid, t_s, frame_id, events, "seen empty"))
+            elif view is View.NOT_FLOOR and st.track.empty_count:
+                # Something stands there (the detector missed it): the views were not of
+                # an empty place after all; counting starts again.
+                st.track.empty_count = 0
+                changed.add(tid)
             elif not st.track.confirmed and t_s - st.track.last_seen_s > cfg.tentative_timeout_s:
                 cleared.append(self._clear(tid, t_s, frame_id, events, "tentative, not seen again"))
         if self.store is not None and (changed or events):

@@ -142,13 +142,24 @@ def detect_obstacles(
 
     n = floor.normal_camera
     # Full-resolution heights and margins: the reported inlier mask and the object masks.
+    # The margin is clipped to [min, max]: only heights between the two need it exactly.
     rdn = ray_dot_normal(frame.intrinsics, n)
+    h_full = depth * rdn
+    h_full += np.float32(floor.offset_camera_m)
+    m_lo, m_hi = np.float32(config.floor_margin_min_m), np.float32(config.floor_margin_max_m)
     with np.errstate(invalid="ignore"):
-        h_full = depth * rdn + np.float32(floor.offset_camera_m)
-        margin_full = floor_margin_m(depth, rdn, config)
-        floor.inlier_mask = valid & (np.abs(h_full) <= margin_full)
-        above_full = valid & (h_full > margin_full) & (h_full < config.max_object_height_m)
-    floor.inlier_ratio = float(floor.inlier_mask.sum()) / max(1, int(valid.sum()))
+        a = np.abs(h_full)
+        inlier = a <= m_lo
+        band = (a > m_lo) & (a <= m_hi)
+        rb, cb = np.nonzero(band)
+        exact = a[rb, cb] <= floor_margin_m(depth[rb, cb], rdn[rb, cb], config)
+        inlier[rb[exact], cb[exact]] = True
+        inlier &= valid
+        above_full = (h_full > m_lo) & (h_full < np.float32(config.max_object_height_m))
+        above_full[rb[exact], cb[exact]] = False
+        above_full &= valid
+    floor.inlier_mask = inlier
+    floor.inlier_ratio = float(np.count_nonzero(inlier)) / max(1, int(np.count_nonzero(valid)))
 
     rdn_g = ray_dot_normal(intr_g, n)
     with np.errstate(invalid="ignore"):

@@ -48,8 +48,11 @@ def block_mean_depth(
     hh, ww = h // s, w // s
     v = valid[: hh * s, : ww * s]
     d = depth_m[: hh * s, : ww * s]
-    z = np.where(v, d, np.float32(0.0)).astype(np.float32, copy=False)
-    zb = np.where(v, d, np.float32(1e9)).astype(np.float32, copy=False)
+    # Invalid pixels are NaN (Frame's contract) or out of range: 0 for the sums, a huge
+    # value for the block minimum. patchNaNs is much faster than np.where.
+    z = cv2.patchNaNs(np.ascontiguousarray(d, dtype=np.float32).copy(), 0.0)
+    z *= v
+    zb = cv2.patchNaNs(np.ascontiguousarray(d, dtype=np.float32).copy(), 1e9)
     # OpenCV's area resize is the block mean; erode/dilate anchored at the block's corner,
     # sampled at block corners, are the block min/max.
     area = s * s
@@ -163,24 +166,30 @@ def concave_creases(
     def at(dr: int, dc: int) -> np.ndarray:
         return wp[s + dr : s + dr + h, s + dc : s + dc + w]
 
-    # sigma_z / z^2 is the noise of inverse depth; kappa scales it by fx * z.
+    # sigma_z / z^2 is the noise of inverse depth; kappa scales it by fx * z. Per stencil
+    # step, ``scale`` turns a second difference into kappa over its threshold.
     noise = np.float32(fx_px) * config.sigma_z_m(z) / z
     sin_min = np.float32(np.sin(np.radians(config.concave_crease_deg)))
+    steps = (s, 1) if s > 1 else (1,)
+    scale = {}
+    for step in steps:
+        thr = noise * np.float32(config.crease_k_sigma * _noise_gain(k, step))
+        np.maximum(thr, sin_min, out=thr)
+        scale[step] = (np.float32(fx_px / step) * z) / thr
+    c2 = 2.0 * wb
     ratio = np.zeros(wb.shape, dtype=np.float32)
     # Directional second differences along rows, columns and both diagonals; where the
     # long stencil leaves the surface (near its outline), the one-pixel stencil decides.
-    steps = (s, 1) if s > 1 else (1,)
     for dr, dc in ((0, 1), (1, 0), (1, 1), (1, -1)):
+        inv_len = np.float32(1.0 / np.hypot(dr, dc))
         best = None
         for step in steps:
-            d2 = at(dr * step, dc * step) + at(-dr * step, -dc * step) - 2.0 * wb
-            dist = step * float(np.hypot(dr, dc))
-            kappa = d2 * np.float32(1.0 / dist) * np.float32(fx_px) * z
-            thr = np.maximum(
-                sin_min, np.float32(config.crease_k_sigma * _noise_gain(k, step)) * noise
-            )
-            r = kappa / thr
-            best = r if best is None else np.where(np.isfinite(best), best, r)
+            r = at(dr * step, dc * step) + at(-dr * step, -dc * step)
+            r -= c2
+            r *= scale[step]
+            if inv_len != 1.0:
+                r *= inv_len
+            best = r if best is None else np.where(np.isnan(best), r, best)
         np.fmax(ratio, best, out=ratio)
     return candidate & (ratio > 1.0)
 

@@ -207,15 +207,17 @@ def test_big_object_absorbs_far_pieces_but_a_nearer_detection_wins() -> None:
         size_m=np.array([0.6, 1.0, 0.3]),
     )
     wheels = _named(_obj((120, 380, 320, 440), [0.0, 0.45, 2.4], oid=1), [])
-    assert len(fuse([chair], [wheels])) == 1  # 0.49 m <= 0.6 * 1.0 m
+    big = FusionConfig(extent_categories=("furniture",))
+    assert len(fuse([chair], [wheels])) == 2  # by default 0.49 m > 0.35 m: apart
+    assert len(fuse([chair], [wheels], big)) == 1  # 0.49 m <= 0.6 * 1.0 m
     # A cat in front of the chair, inside its box: it joins the cat detection.
     cat = _loc((150, 350, 260, 440), [0.0, 0.45, 1.9])
     cat_piece = _named(_obj((155, 360, 255, 440), [0.0, 0.46, 1.92], oid=2), [])
-    fused = fuse([chair, cat], [wheels, cat_piece])
+    fused = fuse([chair, cat], [wheels, cat_piece], big)
     by_label = {f.label: f for f in fused}
     assert set(by_label) == {"chair", "cat"}
     assert [d.obj.id for d in by_label["cat"].depth] == [2]
     assert [d.obj.id for d in by_label["chair"].depth] == [1]
     # A small object keeps the fixed 0.35 m.
     far = _named(_obj((110, 120, 190, 195), [0.0, 0.3, 2.45], oid=3), [])
-    assert len(fuse([_loc((100, 100, 200, 200), [0.0, 0.3, 2.0])], [far])) == 2
+    assert len(fuse([_loc((100, 100, 200, 200), [0.0, 0.3, 2.0])], [far], big)) == 2

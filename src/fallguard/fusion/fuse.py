@@ -6,8 +6,9 @@ A depth object and an RGB detection are the same object when their pixel boxes
 overlap (intersection over the *smaller* box >= ``min_box_overlap``: the depth box
 misses the part of the object inside the floor margin, and the RGB box holds some
 floor, so plain IoU understates the match) and their 3D positions are within
-``max_distance_m`` (RGB: segmented box-centre position; depth: centroid), or, for
-furniture, of the object's size (``extent_distance_factor`` times its larger box side).
+``max_distance_m`` (RGB: segmented box-centre position; depth: centroid), or, for the
+``extent_categories`` (none by default; e.g. furniture), of the object's size
+(``extent_distance_factor`` times its larger box side).
 When the RGB detection has no 3D position, the box overlap alone decides, with the
 stricter ``min_box_overlap_no_3d``. Each depth object joins its best RGB detection (highest
 overlap, weighted by 3D closeness); one detection may absorb several depth pieces of
@@ -61,7 +62,10 @@ class FusionConfig:
         ... or, for the ``extent_categories`` (furniture), this fraction of its larger box
         side in metres.
     extent_categories : tuple of str
-        Ontology categories of big multi-part objects.
+        Ontology categories of big multi-part objects, e.g. ("furniture",). Empty by
+        default: on 20 simulated clutter scenes it let wrongly detected furniture swallow
+        2 of 158 objects (recall 0.829 -> 0.816), while on the real TUM office frame it
+        merges chair wheels and bases into their chairs instead of reporting them.
     duplicate_iou : float
         RGB boxes overlapping by this IoU are the same object (different classes).
     classifier_override_probability : float
@@ -73,7 +77,7 @@ class FusionConfig:
     min_box_overlap_no_3d: float = 0.6
     max_distance_m: float = 0.35
     extent_distance_factor: float = 0.6
-    extent_categories: tuple[str, ...] = ("furniture",)
+    extent_categories: tuple[str, ...] = ()
     duplicate_iou: float = 0.7
     classifier_override_probability: float = 0.6
 

@@ -27,6 +27,7 @@ _BOTTOM_PERCENTILE = 2.0
 # 2 cm book's top, at 3-4 mm noise, reads 2.7 cm; its 75th reads 2.2 cm.
 _HEIGHT_TEST_PERCENTILE = 75.0
 _HULL_MAX_POINTS = 2000
+_PERCENTILES = (_BOTTOM_PERCENTILE, _HEIGHT_TEST_PERCENTILE, _TOP_PERCENTILE)
 # Smallest segmentation grid side (pixels) that can hold a floor and an object.
 _MIN_GRID_SIDE_PX = 8
 
@@ -62,10 +63,9 @@ def _measure(
     x = (frame.depth_m[ys, xs] * rays_x[None, xs])[crop]
     y = (frame.depth_m[ys, xs] * rays_y[ys, None])[crop]
     h = heights_m[ys, xs][crop]
-    bottom, robust_top, top = (
-        float(q)
-        for q in np.percentile(h, [_BOTTOM_PERCENTILE, _HEIGHT_TEST_PERCENTILE, _TOP_PERCENTILE])
-    )
+    # Nearest-rank percentiles by one partial sort.
+    ranks = [min(len(h) - 1, int(len(h) * q / 100.0)) for q in _PERCENTILES]
+    bottom, robust_top, top = (float(q) for q in np.partition(h, ranks)[ranks])
     # Footprint: the points projected on the floor's two in-plane axes. A few thousand
     # points give the same hull within millimetres, at a fraction of the cost.
     step = max(1, len(z) // _HULL_MAX_POINTS)
@@ -80,7 +80,6 @@ def _measure(
     centroid = np.array(
         [x.mean(dtype=np.float64), y.mean(dtype=np.float64), z.mean(dtype=np.float64)]
     )
-    colors = frame.color[ys, xs][crop]
     world = (
         transform_points(frame.T_world_camera, centroid)
         if frame.T_world_camera is not None
@@ -98,7 +97,9 @@ def _measure(
         bottom_height_m=bottom,
         footprint_area_m2=area,
         n_points=len(z),
-        mean_color=np.round(colors.mean(axis=0)).astype(np.uint8),
+        mean_color=np.round(cv2.mean(frame.color[ys, xs], crop.view(np.uint8))[:3]).astype(
+            np.uint8
+        ),
         id=obj_id,
         extra={"robust_top_height_m": robust_top},
     )

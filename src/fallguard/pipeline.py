@@ -76,6 +76,10 @@ class PipelineConfig:
         ROS map_server YAML of the home (world frame).
     threads : int
         CPU threads per model forward pass.
+    detector_threads : int or None
+        Threads of the detector's forward pass; None: ``threads``. With
+        ``parallel_paths`` on a 2-core machine one thread leaves the other core to the
+        depth path.
     footprint_points : int
         Points per depth object (subsampled) kept as its world footprint for the map rule.
     parallel_paths : bool
@@ -98,6 +102,7 @@ class PipelineConfig:
     rules_file: str | None = None
     map_file: str | None = None
     threads: int = 2
+    detector_threads: int | None = None
     footprint_points: int = 400
     parallel_paths: bool = True
 
@@ -221,7 +226,7 @@ class Pipeline:
             cfg.detector,
             cfg.detector_path,
             score_threshold=cfg.detector_score_threshold,
-            intra_op_threads=cfg.threads,
+            intra_op_threads=cfg.detector_threads or cfg.threads,
         )
         self.classifier = None
         if cfg.classifier != "none":

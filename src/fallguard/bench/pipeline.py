@@ -81,6 +81,13 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             "all depth objects classified",
             PipelineConfig(threads=args.threads, classify_matched_objects=True),
         ),
+        # Alternatives, to choose the defaults from: the two paths one after the other,
+        # and overlapped with a one-thread detector.
+        ("serial paths", PipelineConfig(threads=args.threads, parallel_paths=False)),
+        (
+            "parallel, 1-thread detector",
+            PipelineConfig(threads=args.threads, parallel_paths=True, detector_threads=1),
+        ),
     ]
     results = []
     stage_medians: dict[str, dict[str, float]] = {}

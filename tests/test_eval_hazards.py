@@ -79,3 +79,15 @@ def test_eval_hazards_on_a_folder(paper, tmp_path: Path, capsys) -> None:
     rep = json.loads(capsys.readouterr().out)
     assert rep["frames"] == 1 and rep["truth_hazards"] == 4 and rep["matched"] == 4
     assert main(["eval", "hazards", str(tmp_path / "none")]) == 2
+
+
+@pytest.mark.shared
+def test_localization_on_real_labeled_frames(shared_data: Path) -> None:
+    from fallguard.eval.hazards import _summarize_errors, labeled_localization_errors
+    from fallguard.rgb.localize import LocalizeConfig
+
+    rows = labeled_localization_errors(shared_data / "mosd", LocalizeConfig(), max_frames=6)
+    summary = _summarize_errors(rows)
+    assert set(summary) == {"real-rgb/histogram", "real-rgb/kmeans", "real-rgb/double_threshold"}
+    dt = summary["real-rgb/double_threshold"]["all"]
+    assert dt["n"] >= 20 and dt["median_cm"] < 3.0

@@ -256,6 +256,49 @@ def detector_box_errors(result: Any, truth: Any) -> list[tuple[str, str, float]]
     return rows
 
 
+def labeled_localization_errors(folder: Path, config, max_frames: int | None = None):
+    """RGB-path localization on real frames with per-pixel segment labels (mOSD layout:
+    ``NAME_label.png``, 0 invalid, 1-9 support, each label >= 20 one segment).
+
+    Each segment's pixel box plays the detector box; the reference is the mean of the
+    segment's own measured 3D points (real data has no exact truth: this is what a perfect
+    segmentation inside the box would give). Returns rows as :func:`localization_errors`.
+    """
+    import cv2
+
+    from fallguard.geometry import backproject_pixels
+    from fallguard.io import open_source
+    from fallguard.models.types import Detection2D
+    from fallguard.rgb.localize import METHODS, localize_detection
+
+    rows: list[tuple[str, str, float]] = []
+    for n, frame in enumerate(open_source(folder).iter_frames(skip_bad=True)):
+        if max_frames is not None and n >= max_frames:
+            break
+        label_path = folder / f"{frame.frame_id}_label.png"
+        if not label_path.is_file() or frame.depth_m is None:
+            continue
+        labels = cv2.imread(str(label_path), cv2.IMREAD_UNCHANGED)
+        for lab in np.unique(labels[labels >= 20]):
+            ys, xs = np.nonzero((labels == lab) & np.isfinite(frame.depth_m))
+            if ys.size < config.min_points:
+                continue
+            ref = backproject_pixels(xs, ys, frame.depth_m[ys, xs], frame.intrinsics).mean(0)
+            b = _bin(float(np.linalg.norm(ref)))
+            if b is None:
+                continue
+            box = (float(xs.min()), float(ys.min()), float(xs.max() + 1), float(ys.max() + 1))
+            det = Detection2D(box, -1, f"segment {lab}", 1.0)
+            for m in METHODS:
+                loc = localize_detection(
+                    det, frame.depth_m, frame.intrinsics, replace(config, method=m)
+                )
+                if loc.position_camera_m is not None and not loc.fallback:
+                    err = float(np.linalg.norm(loc.position_camera_m - ref))
+                    rows.append((f"real-rgb/{m}", b, err))
+    return rows
+
+
 def _summarize_errors(rows: list[tuple[str, str, float]]) -> dict[str, dict[str, Any]]:
     out: dict[str, dict[str, Any]] = {}
     for method in sorted({r[0] for r in rows}):
@@ -375,6 +418,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-map", action="store_true", help="judge without the semantic map")
     parser.add_argument("--min-visible-px", type=int, default=MIN_VISIBLE_PX)
     parser.add_argument("--max-range", type=float, default=MAX_RANGE_M)
+    parser.add_argument(
+        "--labeled",
+        type=Path,
+        help="also: RGB localization on real frames with segment labels (e.g. mOSD)",
+    )
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
     parser.add_argument("--out", type=Path, help="also write the JSON report here")
 
@@ -392,6 +440,11 @@ def run(args: argparse.Namespace) -> int:
     report = evaluate(
         frames, cfg, args.min_visible_px, args.max_range, not args.no_map, not args.json
     )
+    if args.labeled is not None:
+        if not args.labeled.is_dir():
+            raise InputError(args.labeled, "not a folder")
+        real = _summarize_errors(labeled_localization_errors(args.labeled, cfg.localization))
+        report["localization"].update(real)
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(report, indent=1, default=float) + "\n")

@@ -124,23 +124,40 @@ def _refine(
 
     Weights are the inverse noise variances times Tukey's biweight of the residual, so
     points near the inlier threshold (the foot of a wall, the edge of a box) barely pull.
+    ``pts`` is (3, N) float32 (one contiguous row per coordinate). Elementwise sums, not
+    BLAS: multi-threaded BLAS on these small products costs more than it saves.
     """
     for _ in range(iterations):
-        r = np.abs(pts @ normal.astype(np.float32) + np.float32(offset))
+        r = np.abs(_plane_distance(pts, normal, offset))
         inl = r <= thr
-        if inl.sum() < 3:
+        if np.count_nonzero(inl) < 3:
             break
-        p = pts[inl].astype(np.float64)
+        p = pts[:, inl].astype(np.float64)
         tukey = (1.0 - (r[inl] / thr[inl]) ** 2) ** 2
         wgt = weights[inl].astype(np.float64) * tukey
-        c = (p * wgt[:, None]).sum(0) / wgt.sum()
-        q = (p - c) * np.sqrt(wgt)[:, None]
-        _, _, vt = np.linalg.svd(q.T @ q)
-        n = vt[-1]
+        wsum = wgt.sum()
+        c = (p * wgt).sum(axis=1) / wsum
+        q = p - c[:, None]
+        cov = np.empty((3, 3))
+        for i in range(3):
+            for j in range(i, 3):
+                cov[i, j] = cov[j, i] = float((q[i] * q[j] * wgt).sum())
+        _, vecs = np.linalg.eigh(cov)
+        n = vecs[:, 0]  # smallest eigenvalue: the plane normal
         if n @ normal < 0:
             n = -n
         normal, offset = n, float(-n @ c)
     return normal, offset
+
+
+def _plane_distance(pts: np.ndarray, normal: np.ndarray, offset: float) -> np.ndarray:
+    """Signed distances of (3, N) points to one plane; (N,) float32."""
+    n = normal.astype(np.float32)
+    out = pts[0] * n[0]
+    out += pts[1] * n[1]
+    out += pts[2] * n[2]
+    out += np.float32(offset)
+    return out
 
 
 def fit_floor_organized(
@@ -193,15 +210,22 @@ def fit_floor_organized(
     thr = (config.floor_inlier_k_sigma * config.sigma_z_m(z) + config.floor_inlier_min_m).astype(
         np.float32
     )
-    resid = np.abs(normals.astype(np.float32) @ pts.T + offsets.astype(np.float32)[:, None])
-    scores = (resid <= thr).sum(axis=1)
+    # All hypotheses against all samples in one broadcast (K, N): no BLAS threads.
+    n32 = normals.astype(np.float32)
+    pt = np.ascontiguousarray(pts.T)
+    resid = n32[:, 0:1] * pt[0]
+    resid += n32[:, 1:2] * pt[1]
+    resid += n32[:, 2:3] * pt[2]
+    resid += offsets.astype(np.float32)[:, None]
+    np.abs(resid, out=resid)
+    scores = np.count_nonzero(resid <= thr, axis=1)
     best = int(np.argmax(scores))
     normal, offset = normals[best], float(offsets[best])
 
     # Refine on a regular subsample of the grid, weighting by inverse noise variance.
     sub = (slice(None, None, _REFINE_STEP), slice(None, None, _REFINE_STEP))
-    dense = points_camera_m[sub][valid[sub]]
-    zd = dense[:, 2]
+    dense = np.ascontiguousarray(points_camera_m[sub][valid[sub]].T)  # (3, M)
+    zd = dense[2]
     sig = config.sigma_z_m(zd)
     thr_d = (config.floor_inlier_k_sigma * sig + config.floor_inlier_min_m).astype(np.float32)
     normal, offset = _refine(

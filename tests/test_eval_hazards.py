@@ -86,8 +86,8 @@ def test_localization_on_real_labeled_frames(shared_data: Path) -> None:
     from fallguard.eval.hazards import _summarize_errors, labeled_localization_errors
     from fallguard.rgb.localize import LocalizeConfig
 
-    rows = labeled_localization_errors(shared_data / "mosd", LocalizeConfig(), max_frames=6)
+    rows = labeled_localization_errors(shared_data / "mosd", LocalizeConfig(), max_frames=12)
     summary = _summarize_errors(rows)
     assert set(summary) == {"real-rgb/histogram", "real-rgb/kmeans", "real-rgb/double_threshold"}
     dt = summary["real-rgb/double_threshold"]["all"]
-    assert dt["n"] >= 20 and dt["median_cm"] < 3.0
+    assert dt["n"] >= 20 and dt["median_cm"] < 3.0, dt

@@ -77,9 +77,9 @@ class PipelineConfig:
     threads : int
         CPU threads per model forward pass.
     detector_threads : int or None
-        Threads of the detector's forward pass; None: ``threads``. With
-        ``parallel_paths`` on a 2-core machine one thread leaves the other core to the
-        depth path.
+        Threads of the detector's forward pass. None: 1 with ``parallel_paths`` (the
+        other core runs the depth path meanwhile; measured fastest by ``fallguard bench
+        pipeline`` on 2 cores), else ``threads``.
     footprint_points : int
         Points per depth object (subsampled) kept as its world footprint for the map rule.
     parallel_paths : bool
@@ -226,7 +226,7 @@ class Pipeline:
             cfg.detector,
             cfg.detector_path,
             score_threshold=cfg.detector_score_threshold,
-            intra_op_threads=cfg.detector_threads or cfg.threads,
+            intra_op_threads=cfg.detector_threads or (1 if cfg.parallel_paths else cfg.threads),
         )
         self.classifier = None
         if cfg.classifier != "none":

@@ -82,11 +82,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             PipelineConfig(threads=args.threads, classify_matched_objects=True),
         ),
         # Alternatives, to choose the defaults from: the two paths one after the other,
-        # and overlapped with a one-thread detector.
+        # and overlapped with a detector using all threads (default: one thread).
         ("serial paths", PipelineConfig(threads=args.threads, parallel_paths=False)),
         (
-            "parallel, 1-thread detector",
-            PipelineConfig(threads=args.threads, parallel_paths=True, detector_threads=1),
+            f"parallel, {args.threads}-thread detector",
+            PipelineConfig(threads=args.threads, detector_threads=args.threads),
         ),
     ]
     results = []

@@ -37,17 +37,24 @@ def valid_depth(depth_m: np.ndarray, config: DepthConfig) -> np.ndarray:
         return (depth_m >= config.min_depth_m) & (depth_m <= config.max_depth_m)
 
 
-def ray_dot_normal(intrinsics: CameraIntrinsics, normal: np.ndarray, stride_px: int = 1):
+def ray_dot_normal(
+    intrinsics: CameraIntrinsics,
+    normal: np.ndarray,
+    stride_px: int = 1,
+    out: np.ndarray | None = None,
+) -> np.ndarray:
     """``n . (x/z, y/z, 1)`` per pixel of a (strided) grid, shape (H/s, W/s), float32.
 
     Height above the plane of a pixel at depth z is ``z * ray_dot_normal + d``.
+    ``out``: an optional float32 array of that shape to write into.
     """
     h, w = intrinsics.height_px, intrinsics.width_px
     u = np.arange(0, w, stride_px, dtype=np.float32)
     v = np.arange(0, h, stride_px, dtype=np.float32)
     a = (u - np.float32(intrinsics.cx_px)) * np.float32(normal[0] / intrinsics.fx_px)
     b = (v - np.float32(intrinsics.cy_px)) * np.float32(normal[1] / intrinsics.fy_px)
-    return b[:, None] + (a[None, :] + np.float32(normal[2]))
+    a += np.float32(normal[2])
+    return np.add(b[:, None], a[None, :], out=out)
 
 
 def floor_margin_m(depth_m: np.ndarray, ray_dot_n: np.ndarray, config: DepthConfig) -> np.ndarray:

@@ -14,7 +14,7 @@ from scipy import ndimage
 
 from fallguard.depth.config import DepthConfig
 from fallguard.depth.floor import fit_floor_organized, floor_margin_m, ray_dot_normal, valid_depth
-from fallguard.depth.segment import block_mean_depth, grow_regions
+from fallguard.depth.segment import block_mean_depth, grow_regions, scratch
 from fallguard.depth.types import DepthObject, FloorPlane
 from fallguard.frame import Frame
 from fallguard.geometry import backproject, transform_points
@@ -144,19 +144,24 @@ def detect_obstacles(
     n = floor.normal_camera
     # Full-resolution heights and margins: the reported inlier mask and the object masks.
     # The margin is clipped to [min, max]: only heights between the two need it exactly.
-    rdn = ray_dot_normal(frame.intrinsics, n)
-    h_full = depth * rdn
+    shape = depth.shape
+    rdn = ray_dot_normal(frame.intrinsics, n, out=scratch("rdn", shape, np.float32))
+    h_full = np.multiply(depth, rdn, out=scratch("h_full", shape, np.float32))
     h_full += np.float32(floor.offset_camera_m)
     m_lo, m_hi = np.float32(config.floor_margin_min_m), np.float32(config.floor_margin_max_m)
     with np.errstate(invalid="ignore"):
-        a = np.abs(h_full)
+        a = np.abs(h_full, out=scratch("abs_h", shape, np.float32))
         inlier = a <= m_lo
-        band = (a > m_lo) & (a <= m_hi)
+        band = np.greater(a, m_lo, out=scratch("band", shape, bool))
+        band &= np.less_equal(a, m_hi, out=scratch("tmp_bool", shape, bool))
         rb, cb = np.nonzero(band)
         exact = a[rb, cb] <= floor_margin_m(depth[rb, cb], rdn[rb, cb], config)
         inlier[rb[exact], cb[exact]] = True
         inlier &= valid
-        above_full = (h_full > m_lo) & (h_full < np.float32(config.max_object_height_m))
+        above_full = np.greater(h_full, m_lo, out=scratch("above", shape, bool))
+        above_full &= np.less(
+            h_full, np.float32(config.max_object_height_m), out=scratch("tmp_bool", shape, bool)
+        )
         above_full[rb[exact], cb[exact]] = False
         above_full &= valid
     floor.inlier_mask = inlier

@@ -24,6 +24,7 @@ faces stays one object while two stacked boxes are cut at their contact.
 from __future__ import annotations
 
 import functools
+import threading
 
 import cv2
 import numpy as np
@@ -49,19 +50,30 @@ def block_mean_depth(
     v = valid[: hh * s, : ww * s]
     d = depth_m[: hh * s, : ww * s]
     # Invalid pixels are NaN (Frame's contract) or out of range: 0 for the sums, a huge
-    # value for the block minimum. patchNaNs is much faster than np.where.
-    z = cv2.patchNaNs(np.ascontiguousarray(d, dtype=np.float32).copy(), 0.0)
-    z *= v
-    zb = cv2.patchNaNs(np.ascontiguousarray(d, dtype=np.float32).copy(), 1e9)
+    # value for the block minimum. Full-resolution temporaries live in per-thread scratch
+    # buffers: fresh megabyte arrays each frame cost more in page faults than the maths.
+    z = scratch("block_z", d.shape, np.float32)
+    np.copyto(z, d)
+    cv2.patchNaNs(z, 0.0)
+    np.multiply(z, v, out=z)
+    zb = scratch("block_zb", d.shape, np.float32)
+    np.copyto(zb, d)
+    cv2.patchNaNs(zb, 1e9)
     # OpenCV's area resize is the block mean; erode/dilate anchored at the block's corner,
     # sampled at block corners, are the block min/max.
     area = s * s
-    zs = cv2.resize(z, (ww, hh), interpolation=cv2.INTER_AREA) * np.float32(area)
-    cnt = cv2.resize(v.view(np.uint8).astype(np.float32), (ww, hh), interpolation=cv2.INTER_AREA)
+    zs = cv2.resize(z, (ww, hh), interpolation=cv2.INTER_AREA)
+    zs *= np.float32(area)
+    v32 = scratch("block_v", d.shape, np.float32)
+    np.copyto(v32, v)
+    cnt = cv2.resize(v32, (ww, hh), interpolation=cv2.INTER_AREA)  # float: exact counts
     cnt *= np.float32(area)
     kernel = np.ones((s, s), np.uint8)
-    zmin = cv2.erode(zb, kernel, anchor=(0, 0), borderType=cv2.BORDER_REPLICATE)[::s, ::s]
-    zmax = cv2.dilate(z, kernel, anchor=(0, 0), borderType=cv2.BORDER_REPLICATE)[::s, ::s]
+    tmp = scratch("block_tmp", d.shape, np.float32)
+    cv2.erode(zb, kernel, dst=tmp, anchor=(0, 0), borderType=cv2.BORDER_REPLICATE)
+    zmin = tmp[::s, ::s].copy()
+    cv2.dilate(z, kernel, dst=tmp, anchor=(0, 0), borderType=cv2.BORDER_REPLICATE)
+    zmax = tmp[::s, ::s].copy()
     with np.errstate(invalid="ignore", divide="ignore"):
         out = zs / cnt
     step = zmin * np.float32(s * np.tan(np.radians(config.max_incidence_deg)) / fx_px)
@@ -69,6 +81,20 @@ def block_mean_depth(
     enough = cnt >= np.float32(0.5 * area - 1e-3)
     out[~enough] = np.nan
     return out, straddle & enough
+
+
+_SCRATCH = threading.local()
+
+
+def scratch(name: str, shape: tuple[int, ...], dtype) -> np.ndarray:
+    """A reusable per-thread buffer (contents undefined); never returned to callers."""
+    bufs = getattr(_SCRATCH, "bufs", None)
+    if bufs is None:
+        bufs = _SCRATCH.bufs = {}
+    buf = bufs.get(name)
+    if buf is None or buf.shape != tuple(shape) or buf.dtype != dtype:
+        buf = bufs[name] = np.empty(shape, dtype=dtype)
+    return buf
 
 
 def _box(img: np.ndarray, k: int) -> np.ndarray:

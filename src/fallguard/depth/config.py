@@ -122,7 +122,7 @@ class DepthConfig:
     ransac_seed: int = 0
     floor_inlier_k_sigma: float = 3.0
     floor_inlier_min_m: float = 0.004
-    floor_refine_iterations: int = 3
+    floor_refine_iterations: int = 2
     floor_min_inlier_ratio: float = 0.08
     floor_min_area_m2: float = 0.1
     max_floor_tilt_deg: float = 75.0

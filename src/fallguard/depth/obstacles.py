@@ -26,7 +26,7 @@ _BOTTOM_PERCENTILE = 2.0
 # The minimum-height test uses a percentile that depth noise barely moves: the 98th of a
 # 2 cm book's top, at 3-4 mm noise, reads 2.7 cm; its 75th reads 2.2 cm.
 _HEIGHT_TEST_PERCENTILE = 75.0
-_HULL_MAX_POINTS = 2000
+_HULL_MAX_POINTS = 1000
 _PERCENTILES = (_BOTTOM_PERCENTILE, _HEIGHT_TEST_PERCENTILE, _TOP_PERCENTILE)
 # Smallest segmentation grid side (pixels) that can hold a floor and an object.
 _MIN_GRID_SIDE_PX = 8

@@ -19,7 +19,7 @@ import numpy as np
 from fallguard.depth.config import DepthConfig
 from fallguard.depth.types import FloorPlane
 from fallguard.frame import CameraIntrinsics, Frame
-from fallguard.geometry import backproject, camera_height_and_pitch
+from fallguard.geometry import camera_height_and_pitch
 
 # RANSAC hypotheses draw their second and third points within this many sample-grid
 # cells of the first: local triplets are far more often all-floor than global ones.
@@ -167,19 +167,33 @@ def _plane_distance(pts: np.ndarray, normal: np.ndarray, offset: float) -> np.nd
     return out
 
 
+def _points(
+    depth_m: np.ndarray, rows: np.ndarray, cols: np.ndarray, intrinsics: CameraIntrinsics
+) -> np.ndarray:
+    """Camera-frame points (N, 3) float32 of the given pixels of a depth grid."""
+    z = depth_m[rows, cols].astype(np.float32)
+    out = np.empty((len(z), 3), dtype=np.float32)
+    out[:, 0] = (cols.astype(np.float32) - np.float32(intrinsics.cx_px)) * z
+    out[:, 0] *= np.float32(1.0 / intrinsics.fx_px)
+    out[:, 1] = (rows.astype(np.float32) - np.float32(intrinsics.cy_px)) * z
+    out[:, 1] *= np.float32(1.0 / intrinsics.fy_px)
+    out[:, 2] = z
+    return out
+
+
 def fit_floor_organized(
-    points_camera_m: np.ndarray,
+    depth_m: np.ndarray,
     valid: np.ndarray,
     intrinsics_grid: CameraIntrinsics,
     config: DepthConfig,
     T_world_camera: np.ndarray | None = None,
     full_width_px: int | None = None,
-) -> tuple[FloorPlane, np.ndarray | None]:
-    """Fit the floor to an organized cloud (any resolution).
+) -> tuple[FloorPlane, np.ndarray | None, np.ndarray | None]:
+    """Fit the floor to a depth image or a reduced depth grid (any resolution).
 
     Parameters
     ----------
-    points_camera_m : ndarray, shape (h, w, 3), float32
+    depth_m : ndarray, shape (h, w), float32, metres, NaN where invalid
     valid : ndarray, shape (h, w), bool
     intrinsics_grid : CameraIntrinsics of that grid (used for the floor area)
     config : DepthConfig
@@ -192,26 +206,27 @@ def fit_floor_organized(
     -------
     floor : FloorPlane (``inlier_mask`` at the grid's resolution, or None when not found)
     heights_m : ndarray, shape (h, w), float32, height above the plane (NaN invalid), or None
+    margin_m : ndarray, shape (h, w), float32, the floor margin of each pixel, or None
     """
-    full_width_px = full_width_px or points_camera_m.shape[1]
+    full_width_px = full_width_px or depth_m.shape[1]
     n_valid = int(valid.sum())
     if n_valid == 0:
-        return FloorPlane.none("no valid depth in the frame"), None
+        return FloorPlane.none("no valid depth in the frame"), None, None
     # The sample stride is given in full-resolution pixels; this grid may be reduced.
-    grid_stride = max(1, round(full_width_px / points_camera_m.shape[1]))
+    grid_stride = max(1, round(full_width_px / depth_m.shape[1]))
     step = max(1, config.ransac_sample_stride_px // grid_stride)
     sub_valid = valid[::step, ::step]
     index = np.full(sub_valid.shape, -1, dtype=np.int64)
     rows, cols = np.nonzero(sub_valid)
     if len(rows) < _MIN_SAMPLE_POINTS:
-        return FloorPlane.none(f"only {len(rows)} valid depth samples"), None
+        return FloorPlane.none(f"only {len(rows)} valid depth samples"), None, None
     index[rows, cols] = np.arange(len(rows))
-    pts = points_camera_m[::step, ::step][rows, cols]  # (N, 3) float32
+    pts = _points(depth_m, rows * step, cols * step, intrinsics_grid)  # (N, 3) float32
     normals, offsets = _hypotheses(pts, rows, cols, index, config)
     ok = _plausible(normals, offsets, T_world_camera, config)
     if not ok.any():
         what = "matching the pose" if T_world_camera is not None else "seen from above"
-        return FloorPlane.none(f"no plane {what} (walls and ceilings are not floor)"), None
+        return FloorPlane.none(f"no plane {what} (walls and ceilings are not floor)"), None, None
     normals, offsets = normals[ok], offsets[ok]
     z = pts[:, 2]
     thr = (config.floor_inlier_k_sigma * config.sigma_z_m(z) + config.floor_inlier_min_m).astype(
@@ -231,7 +246,10 @@ def fit_floor_organized(
 
     # Refine on a regular subsample of the grid, weighting by inverse noise variance.
     sub = (slice(None, None, _REFINE_STEP), slice(None, None, _REFINE_STEP))
-    dense = np.ascontiguousarray(points_camera_m[sub][valid[sub]].T)  # (3, M)
+    rr, cc = np.nonzero(valid[sub])
+    dense = np.ascontiguousarray(
+        _points(depth_m, rr * _REFINE_STEP, cc * _REFINE_STEP, intrinsics_grid).T
+    )  # (3, M)
     zd = dense[2]
     sig = config.sigma_z_m(zd)
     thr_d = (config.floor_inlier_k_sigma * sig + config.floor_inlier_min_m).astype(np.float32)
@@ -244,15 +262,17 @@ def fit_floor_organized(
         config.floor_refine_iterations,
     )
     if not _plausible(normal[None], np.array([offset]), T_world_camera, config)[0]:
-        return FloorPlane.none("the best plane left the plausible floor range when refined"), None
+        reason = "the best plane left the plausible floor range when refined"
+        return FloorPlane.none(reason), None, None
 
     # Heights on the organized grid: z * (n . ray) + d, NaN where depth is invalid.
-    z_grid = np.where(valid, points_camera_m[..., 2], np.float32(np.nan))
+    z_grid = depth_m if depth_m.dtype == np.float32 else depth_m.astype(np.float32)
     rdn = ray_dot_normal(intrinsics_grid, normal)
     heights = z_grid * rdn + np.float32(offset)
     margin = floor_margin_m(z_grid, rdn, config)
     with np.errstate(invalid="ignore"):
         inlier_mask = np.abs(heights) <= margin
+    inlier_mask &= valid
     ratio = float(np.count_nonzero(inlier_mask)) / n_valid
     # Floor area: each pixel covers (z/fx)(z/fy) m^2 facing the camera, 1/cos more on the floor.
     cos_inc = np.maximum(np.abs(rdn), np.float32(0.05))
@@ -265,6 +285,7 @@ def fit_floor_organized(
             FloorPlane.none(
                 f"largest floor-like plane too small ({ratio:.0%} of valid pixels, {area:.2f} m^2)"
             ),
+            None,
             None,
         )
     height_m, pitch_deg = camera_height_and_pitch(normal, offset)
@@ -279,7 +300,7 @@ def fit_floor_organized(
         inlier_mask=inlier_mask,
         reason=f"RANSAC plane {how}: {ratio:.0%} inliers, {area:.1f} m^2",
     )
-    return floor, heights
+    return floor, heights, margin
 
 
 def fit_floor(frame: Frame, config: DepthConfig | None = None) -> FloorPlane:
@@ -291,6 +312,7 @@ def fit_floor(frame: Frame, config: DepthConfig | None = None) -> FloorPlane:
     if frame.depth_m is None:
         return FloorPlane.none("the frame has no depth image")
     valid = valid_depth(frame.depth_m, config)
-    points = backproject(frame.depth_m, frame.intrinsics)
-    floor, _ = fit_floor_organized(points, valid, frame.intrinsics, config, frame.T_world_camera)
+    floor, _, _ = fit_floor_organized(
+        frame.depth_m, valid, frame.intrinsics, config, frame.T_world_camera
+    )
     return floor

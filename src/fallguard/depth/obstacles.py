@@ -17,7 +17,7 @@ from fallguard.depth.floor import fit_floor_organized, floor_margin_m, ray_dot_n
 from fallguard.depth.segment import block_mean_depth, grow_regions, scratch
 from fallguard.depth.types import DepthObject, FloorPlane
 from fallguard.frame import Frame
-from fallguard.geometry import backproject, transform_points
+from fallguard.geometry import transform_points
 
 # Top and bottom heights are robust percentiles: a few flying pixels at object borders
 # must not set them.
@@ -134,9 +134,8 @@ def detect_obstacles(
     intr_g = frame.intrinsics.scaled(1.0 / s) if s > 1 else frame.intrinsics
     zg, straddle_g = block_mean_depth(depth, valid, s, frame.intrinsics.fx_px, config)
     valid_g = np.isfinite(zg)
-    pts_g = backproject(zg, intr_g)
-    floor, heights_g = fit_floor_organized(
-        pts_g, valid_g, intr_g, config, frame.T_world_camera, frame.intrinsics.width_px
+    floor, heights_g, margin_g = fit_floor_organized(
+        zg, valid_g, intr_g, config, frame.T_world_camera, frame.intrinsics.width_px
     )
     if not floor.found:
         return floor, []
@@ -167,9 +166,7 @@ def detect_obstacles(
     floor.inlier_mask = inlier
     floor.inlier_ratio = float(np.count_nonzero(inlier)) / max(1, int(np.count_nonzero(valid)))
 
-    rdn_g = ray_dot_normal(intr_g, n)
     with np.errstate(invalid="ignore"):
-        margin_g = floor_margin_m(zg, rdn_g, config)
         cand = valid_g & (heights_g > margin_g) & (heights_g < config.max_object_height_m)
     min_grid_points = max(1, config.min_object_points // (s * s))
     # Segment only the box around the candidates (objects rarely fill the view).

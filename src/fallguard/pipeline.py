@@ -65,6 +65,11 @@ class PipelineConfig:
         default: the fusion keeps the detector's label for them unless the classifier is
         very sure (see fallguard.fusion.fuse), and skipping them keeps the frame time.
         Depth objects that the height or map rules rule out are never classified.
+    classify_while_detecting : bool
+        With ``parallel_paths``: classify the depth objects (nearest first, up to the
+        limit, matched or not) while the detector still runs, instead of after it. Off by
+        default: on 2 cores the two models only compete (no gain measured by ``fallguard
+        bench pipeline``) and more crops are classified.
     localization : LocalizeConfig
     depth : DepthConfig
     naming : NamingConfig
@@ -95,6 +100,7 @@ class PipelineConfig:
     classify_top_k: int = 5
     max_classified_objects: int = 5
     classify_matched_objects: bool = False
+    classify_while_detecting: bool = False
     localization: LocalizeConfig = field(default_factory=LocalizeConfig)
     depth: DepthConfig = field(default_factory=DepthConfig)
     naming: NamingConfig = field(default_factory=NamingConfig)
@@ -281,6 +287,20 @@ class Pipeline:
                 _store_world_footprints(objects, depth_frame, cfg.footprint_points)
         timings["depth_path"] = _ms(t)
 
+        ctx = RuleContext(
+            semantic_map=self.semantic_map,
+            has_pose=frame.T_world_camera is not None,
+            has_floor=floor.found,
+            image_height_px=frame.shape[0],
+        )
+        named: list[NamedDepthObject] | None = None
+        if detector_future is not None and cfg.classify_while_detecting:
+            # The detector is still running in its thread: name the depth objects now,
+            # without knowing which ones its boxes will explain.
+            t = time.perf_counter()
+            named = self._name_objects(frame.color, objects, None, ctx, warnings)
+            timings["classification"] = _ms(t)
+
         t = time.perf_counter()
         if detector_future is not None:
             detections, detector_ms, error = detector_future.result()
@@ -302,15 +322,10 @@ class Pipeline:
             )
         timings["localization"] = _ms(t)
 
-        ctx = RuleContext(
-            semantic_map=self.semantic_map,
-            has_pose=frame.T_world_camera is not None,
-            has_floor=floor.found,
-            image_height_px=frame.shape[0],
-        )
-        t = time.perf_counter()
-        named = self._name_objects(frame.color, objects, localized, ctx, warnings)
-        timings["classification"] = _ms(t)
+        if named is None:
+            t = time.perf_counter()
+            named = self._name_objects(frame.color, objects, localized, ctx, warnings)
+            timings["classification"] = _ms(t)
 
         t = time.perf_counter()
         fused = fuse(localized, named, cfg.fusion)
@@ -349,17 +364,23 @@ class Pipeline:
         self,
         color: np.ndarray,
         objects: list[DepthObject],
-        localized: list,
+        localized: list | None,
         ctx: RuleContext,
         warnings: list[str],
     ) -> list[NamedDepthObject]:
-        """Classify the depth objects that need a name, in one batch (see the config)."""
+        """Classify the depth objects that need a name, in one batch (see the config).
+
+        ``localized`` None: the detector's boxes are not known yet, every candidate is
+        classified (up to the limit)."""
         cfg = self.config
         named = [NamedDepthObject(obj=o) for o in objects]
         if not named:
             return named
-        rgb_kept, _ = dedupe_detections(localized, cfg.fusion.duplicate_iou)
-        matches = match_depth_objects(rgb_kept, named, cfg.fusion)
+        if localized is None:
+            matches = [-1] * len(named)
+        else:
+            rgb_kept, _ = dedupe_detections(localized, cfg.fusion.duplicate_iou)
+            matches = match_depth_objects(rgb_kept, named, cfg.fusion)
         provisional = fuse([], named, cfg.fusion)  # each depth object on its own
         to_name: list[int] = []
         for i, (m, prov) in enumerate(zip(matches, provisional, strict=True)):

@@ -82,8 +82,12 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             PipelineConfig(threads=args.threads, classify_matched_objects=True),
         ),
         # Alternatives, to choose the defaults from: the two paths one after the other,
-        # and overlapped with a detector using all threads (default: one thread).
+        # classification overlapping the detector, and a detector using all threads.
         ("serial paths", PipelineConfig(threads=args.threads, parallel_paths=False)),
+        (
+            "parallel, classify while detecting",
+            PipelineConfig(threads=args.threads, classify_while_detecting=True),
+        ),
         (
             f"parallel, {args.threads}-thread detector",
             PipelineConfig(threads=args.threads, detector_threads=args.threads),

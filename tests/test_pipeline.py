@@ -214,3 +214,20 @@ def test_detect_cli_bad_inputs(paper, tmp_path: Path, capsys) -> None:
     ]
     assert main(argv) == 0
     assert "depth is 320x240 but color is 640x480: RGB path only" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [{"parallel_paths": False}, {"classify_while_detecting": True}],
+    ids=["serial", "classify-while-detecting"],
+)
+def test_scheduling_variants_give_the_same_verdicts(paper, paper_map: Path, overrides) -> None:
+    frame, _ = paper
+    base = Pipeline(PipelineConfig(map_file=str(paper_map))).process(frame)
+    other = Pipeline(PipelineConfig(map_file=str(paper_map), **overrides)).process(frame)
+
+    def verdicts(r):
+        return sorted((h.category, h.severity.value, h.sources) for h in r.hazards)
+
+    assert verdicts(other) == verdicts(base)
+    assert len(other.ruled_out) == len(base.ruled_out)

@@ -13,7 +13,7 @@ import numpy as np
 from scipy import ndimage
 
 from fallguard.depth.config import DepthConfig
-from fallguard.depth.floor import fit_floor_organized, floor_margin_m, ray_dot_normal, valid_depth
+from fallguard.depth.floor import fit_floor_organized, ray_dot_normal, valid_depth
 from fallguard.depth.segment import block_mean_depth, grow_regions, scratch
 from fallguard.depth.types import DepthObject, FloorPlane
 from fallguard.frame import Frame
@@ -147,21 +147,22 @@ def detect_obstacles(
     rdn = ray_dot_normal(frame.intrinsics, n, out=scratch("rdn", shape, np.float32))
     h_full = np.multiply(depth, rdn, out=scratch("h_full", shape, np.float32))
     h_full += np.float32(floor.offset_camera_m)
-    m_lo, m_hi = np.float32(config.floor_margin_min_m), np.float32(config.floor_margin_max_m)
+    # The noise margin k * sigma_z(z) * |n . ray|, clipped, computed in place.
+    margin = np.multiply(depth, depth, out=scratch("margin", shape, np.float32))
+    margin *= np.float32(config.noise_sigma2_per_m)
+    margin += np.float32(config.noise_sigma0_m)
+    margin *= np.abs(rdn, out=scratch("abs_rdn", shape, np.float32))
+    margin *= np.float32(config.floor_margin_k_sigma)
+    np.maximum(margin, np.float32(config.floor_margin_min_m), out=margin)
+    np.minimum(margin, np.float32(config.floor_margin_max_m), out=margin)
     with np.errstate(invalid="ignore"):
         a = np.abs(h_full, out=scratch("abs_h", shape, np.float32))
-        inlier = a <= m_lo
-        band = np.greater(a, m_lo, out=scratch("band", shape, bool))
-        band &= np.less_equal(a, m_hi, out=scratch("tmp_bool", shape, bool))
-        rb, cb = np.nonzero(band)
-        exact = a[rb, cb] <= floor_margin_m(depth[rb, cb], rdn[rb, cb], config)
-        inlier[rb[exact], cb[exact]] = True
+        inlier = a <= margin
         inlier &= valid
-        above_full = np.greater(h_full, m_lo, out=scratch("above", shape, bool))
+        above_full = np.greater(h_full, margin, out=scratch("above", shape, bool))
         above_full &= np.less(
             h_full, np.float32(config.max_object_height_m), out=scratch("tmp_bool", shape, bool)
         )
-        above_full[rb[exact], cb[exact]] = False
         above_full &= valid
     floor.inlier_mask = inlier
     floor.inlier_ratio = float(np.count_nonzero(inlier)) / max(1, int(np.count_nonzero(valid)))

@@ -116,14 +116,20 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             base = Open3DBaseline()
             o3d_all: list[float] = []
             cpu_o3d: list[float] = []
+            o3d_by_kind: dict[str, list[float]] = {}
             for kind in sorted({k for k, _ in frames}):
                 fs = [f for k, f in frames if k == kind]
-                s = _time_each(base.segment, fs, 1, 1, cpu_o3d)
+                s = _time_each(base.segment, fs, min(repeats, 3), 1, cpu_o3d)
                 o3d_all += s
+                o3d_by_kind[kind] = s
                 results.append(_row(f"Open3D plane + DBSCAN, {kind} ({len(fs)} frames)", s))
             results.append(_row("Open3D plane + DBSCAN, all frames", o3d_all))
             extra["open3d_cpu_ms_median"] = round(float(np.median(cpu_o3d)), 1)
             ratio = float(np.median(o3d_all) / np.median(all_ours))
+            for kind, o3d_kind in o3d_by_kind.items():
+                extra[f"speedup_{kind}"] = round(
+                    float(np.median(o3d_kind) / np.median(ours[kind])), 1
+                )
             extra["speedup_vs_open3d"] = round(ratio, 1)
             extra["speedup_target"] = (
                 f">= {TARGET_RATIO:g}x: {'ok' if ratio >= TARGET_RATIO else 'MISSED'}"

@@ -274,10 +274,16 @@ def fit_floor_organized(
         inlier_mask = np.abs(heights) <= margin
     inlier_mask &= valid
     ratio = float(np.count_nonzero(inlier_mask)) / n_valid
-    # Floor area: each pixel covers (z/fx)(z/fy) m^2 facing the camera, 1/cos more on the floor.
-    cos_inc = np.maximum(np.abs(rdn), np.float32(0.05))
+    # Floor area: each pixel covers (z/fx)(z/fy) m^2 facing the camera, 1/cos more on the
+    # floor; estimated on the refinement subsample (each sample stands for step^2 pixels).
+    rr_in = rr * _REFINE_STEP
+    cc_in = cc * _REFINE_STEP
+    on_floor = inlier_mask[rr_in, cc_in]
+    zf = z_grid[rr_in[on_floor], cc_in[on_floor]]
+    cos_inc = np.maximum(np.abs(rdn[rr_in[on_floor], cc_in[on_floor]]), np.float32(0.05))
     area = float(
-        np.sum(np.where(inlier_mask, z_grid * z_grid / cos_inc, np.float32(0.0)))
+        np.sum(zf * zf / cos_inc)
+        * _REFINE_STEP**2
         / (intrinsics_grid.fx_px * intrinsics_grid.fy_px)
     )
     if ratio < config.floor_min_inlier_ratio or area < config.floor_min_area_m2:

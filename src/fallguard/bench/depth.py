@@ -20,7 +20,12 @@ from fallguard.bench._timing import measurement, report
 DESCRIPTION = "depth path (floor + objects) vs the Open3D baseline, ms per 640x480 frame"
 TARGET_MS = 20.0
 TARGET_RATIO = 20.0
-DEFAULT_DATA = Path(__file__).resolve().parents[3].parent / "shared" / "data"
+# The shared real data beside the repository (as in the tests), or $FALLGUARD_SHARED_DATA.
+DEFAULT_DATA = Path(
+    os.environ.get(
+        "FALLGUARD_SHARED_DATA", Path(__file__).resolve().parents[3].parent / "shared" / "data"
+    )
+)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

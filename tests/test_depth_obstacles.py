@@ -61,6 +61,7 @@ def test_object_measurements(scene):
     x0, y0, x1, y1 = shoe.bbox_px
     ys, xs = np.nonzero(shoe.mask)
     assert (x0, y0, x1, y1) == (xs.min(), ys.min(), xs.max() + 1, ys.max() + 1)
+    assert all(type(b) is int for b in shoe.bbox_px)
     assert shoe.n_points == int(shoe.mask.sum())
     assert tuple(shoe.mean_color) == (200, 40, 40)
     # sorted by distance, ids from 1

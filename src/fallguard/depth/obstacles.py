@@ -89,7 +89,7 @@ def _measure(
     mask[ys, xs] = crop
     return DepthObject(
         mask=mask,
-        bbox_px=(xs.start, ys.start, xs.stop, ys.stop),
+        bbox_px=(int(xs.start), int(ys.start), int(xs.stop), int(ys.stop)),
         centroid_camera_m=centroid,
         centroid_world_m=world,
         extent_m=np.array([length, width, top - bottom]),

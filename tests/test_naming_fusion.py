@@ -221,3 +221,14 @@ def test_big_object_absorbs_far_pieces_but_a_nearer_detection_wins() -> None:
     # A small object keeps the fixed 0.35 m.
     far = _named(_obj((110, 120, 190, 195), [0.0, 0.3, 2.45], oid=3), [])
     assert len(fuse([_loc((100, 100, 200, 200), [0.0, 0.3, 2.0])], [far], big)) == 2
+
+
+def test_size_vetoes_big_only_categories() -> None:
+    file_cabinet = Classification("file", "n03337140", 0.5, 553)
+    switch = Classification("switch", "n04372370", 0.2, 844)
+    assert choose_name([file_cabinet, switch])[1] == "furniture"
+    # An 8 cm object cannot be a file cabinet: the next category wins.
+    label, cat, score = choose_name([file_cabinet, switch], 0.08, {"furniture": 0.3})
+    assert (label, cat) == ("switch", "cable/electronics") and score == pytest.approx(0.2)
+    assert choose_name([file_cabinet], 0.08, {"furniture": 0.3}) == ("unknown object", "other", 0.0)
+    assert choose_name([file_cabinet], 0.9, {"furniture": 0.3})[1] == "furniture"

@@ -10,7 +10,10 @@ The name is decided by *category*, not by the single top label: the top-k
 probabilities are summed per ontology category (the five cat breeds share a cat's
 probability; a shoe may be "running shoe" 0.3 and "Loafer" 0.25), the best category
 wins, and the label is that category's most probable label. ``score`` is the summed
-probability of the winning category.
+probability of the winning category. Categories that only hold big things (furniture,
+people) are not voted for when the object's measured size is below
+``NamingConfig.min_size_m`` for them: an 8 cm adapter is not a file cabinet, whatever its
+3x crop looks like.
 """
 
 from __future__ import annotations
@@ -53,6 +56,8 @@ class NamingConfig:
         stay unnamed (category ``other``) with a note.
     min_crop_px : int
         A crop side never smaller than this (tiny far objects).
+    min_size_m : dict of category to metres
+        A category is not chosen for an object whose largest measured extent is smaller.
     """
 
     crop_scale: float = 3.0
@@ -60,6 +65,7 @@ class NamingConfig:
     top_k: int = 5
     max_objects: int = 5
     min_crop_px: int = 32
+    min_size_m: dict[str, float] = field(default_factory=lambda: {"furniture": 0.3, "person": 0.4})
 
 
 @dataclass
@@ -122,17 +128,29 @@ def crop_region(
     return rx0, ry0, rx1, ry1
 
 
-def choose_name(labels: Sequence[Classification]) -> tuple[str, str, float]:
-    """(label, category, summed probability) by the per-category vote of the module doc."""
+def choose_name(
+    labels: Sequence[Classification],
+    size_m: float | None = None,
+    min_size_m: dict[str, float] | None = None,
+) -> tuple[str, str, float]:
+    """(label, category, summed probability) by the per-category vote of the module doc.
+
+    ``size_m`` (the object's largest extent) vetoes the categories of ``min_size_m`` it is
+    too small for; if every label is vetoed the object stays unnamed.
+    """
     if not labels:
         return UNNAMED, OTHER, 0.0
     totals: dict[str, float] = {}
     best_label: dict[str, tuple[float, str]] = {}
     for c in labels:
         cat = category_of(c.wordnet_id) if c.wordnet_id else category_of(c.label)
+        if size_m is not None and min_size_m and size_m < min_size_m.get(cat, 0.0):
+            continue
         totals[cat] = totals.get(cat, 0.0) + float(c.probability)
         if cat not in best_label or c.probability > best_label[cat][0]:
             best_label[cat] = (float(c.probability), c.label)
+    if not totals:
+        return UNNAMED, OTHER, 0.0
     # Highest total; ties: the category of the better single label.
     cat = max(totals, key=lambda k: (totals[k], best_label[k][0]))
     return best_label[cat][1], cat, totals[cat]
@@ -186,5 +204,9 @@ def name_depth_objects(
     results = classifier.classify_batch(crops, top_k=config.top_k)
     for i, labels in zip(chosen, results, strict=True):
         named[i].labels = list(labels)
-        named[i].label, named[i].category, named[i].score = choose_name(labels)
+        extent = np.asarray(objects[i].extent_m, dtype=np.float64)
+        size = float(np.nanmax(extent)) if np.isfinite(extent).any() else None
+        named[i].label, named[i].category, named[i].score = choose_name(
+            labels, size, config.min_size_m
+        )
     return named

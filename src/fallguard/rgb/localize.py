@@ -53,9 +53,11 @@ class LocalizeConfig:
     Attributes
     ----------
     method : "histogram" | "kmeans" | "double_threshold"
-        Default double thresholding: the smallest error in ``fallguard eval hazards`` on
-        simulated clutter (median 1.1 cm, 90th percentile 3.7 cm against the visible
-        surface at 1-3 m, 20 scenes; histogram 1.6 / 6.9 cm, k-means 1.6 / 6.2 cm).
+        Default double thresholding: the smallest error in ``fallguard eval hazards``,
+        median / 90th percentile against the visible surface, on 20 simulated clutter
+        scenes at 1-3 m: 1.1 / 3.7 cm (histogram 1.5 / 7.2, k-means 1.5 / 6.2), and on
+        the real mOSD frames (``--labeled``, segment boxes, 0.5-2 m): 1.1 / 3.2 cm
+        (histogram 1.8 / 4.2, k-means 1.5 / 3.6).
     histogram_bins : int
         k of the histogram method.
     kmeans_k : int

@@ -147,23 +147,23 @@ def detect_obstacles(
     rdn = ray_dot_normal(frame.intrinsics, n, out=scratch("rdn", shape, np.float32))
     h_full = np.multiply(depth, rdn, out=scratch("h_full", shape, np.float32))
     h_full += np.float32(floor.offset_camera_m)
-    # The noise margin k * sigma_z(z) * |n . ray|, clipped, computed in place.
-    margin = np.multiply(depth, depth, out=scratch("margin", shape, np.float32))
-    margin *= np.float32(config.noise_sigma2_per_m)
-    margin += np.float32(config.noise_sigma0_m)
-    margin *= np.abs(rdn, out=scratch("abs_rdn", shape, np.float32))
-    margin *= np.float32(config.floor_margin_k_sigma)
-    np.maximum(margin, np.float32(config.floor_margin_min_m), out=margin)
-    np.minimum(margin, np.float32(config.floor_margin_max_m), out=margin)
+    # The noise margin k * sigma_z(z) * |n . ray|, clipped, computed in place with the
+    # constants folded: (k * s2) * z^2 + k * s0, times |n . ray|.
+    k = config.floor_margin_k_sigma
+    margin = cv2.multiply(
+        depth, depth, dst=scratch("margin", shape, np.float32), scale=k * config.noise_sigma2_per_m
+    )
+    margin += np.float32(k * config.noise_sigma0_m)
+    margin *= np.abs(rdn, out=rdn)
+    np.clip(
+        margin,
+        np.float32(config.floor_margin_min_m),
+        np.float32(config.floor_margin_max_m),
+        out=margin,
+    )
     with np.errstate(invalid="ignore"):
-        a = np.abs(h_full, out=scratch("abs_h", shape, np.float32))
-        inlier = a <= margin
-        inlier &= valid
-        above_full = np.greater(h_full, margin, out=scratch("above", shape, bool))
-        above_full &= np.less(
-            h_full, np.float32(config.max_object_height_m), out=scratch("tmp_bool", shape, bool)
-        )
-        above_full &= valid
+        inlier = np.abs(h_full, out=rdn) <= margin
+    inlier &= valid
     floor.inlier_mask = inlier
     floor.inlier_ratio = float(np.count_nonzero(inlier)) / max(1, int(np.count_nonzero(valid)))
 
@@ -195,14 +195,23 @@ def detect_obstacles(
     remap[keep] = np.arange(1, int(keep.sum()) + 1)
     labels_crop = remap[labels_crop]
     # Full-resolution labels of the crop: nearest upsampling, then only pixels that are
-    # themselves above the floor margin.
+    # themselves above the floor margin (and below the highest obstacle).
     R0, R1 = r0 * s, min(depth.shape[0], r1 * s)
     C0, C1 = c0 * s, min(depth.shape[1], c1 * s)
-    if s > 1:
+    box = (slice(R0, R1), slice(C0, C1))
+    with np.errstate(invalid="ignore"):
+        above = h_full[box] > margin[box]
+        above &= h_full[box] < np.float32(config.max_object_height_m)
+    above &= valid[box]
+    if s > 1 and labels_crop.dtype == np.uint16:
+        hc, wc = labels_crop.shape
+        full = cv2.resize(labels_crop, (wc * s, hc * s), interpolation=cv2.INTER_NEAREST)
+        full = full[: R1 - R0, : C1 - C0]
+    elif s > 1:
         full = np.repeat(np.repeat(labels_crop, s, axis=0), s, axis=1)[: R1 - R0, : C1 - C0]
     else:
         full = labels_crop.copy()
-    full[~above_full[R0:R1, C0:C1]] = 0
+    np.multiply(full, above, out=full)
 
     e1, e2 = floor_basis(n)
     intr = frame.intrinsics
@@ -213,15 +222,24 @@ def detect_obstacles(
         intr.fy_px
     )
     objects: list[DepthObject] = []
-    for k, sl in enumerate(ndimage.find_objects(full), start=1):
-        if sl is None:
+    # Object boxes from the grid labels (s^2 times fewer pixels), tightened at full
+    # resolution: the margin test may have removed the box's outer rows or columns.
+    for k_obj, sl_g in enumerate(ndimage.find_objects(labels_crop), start=1):
+        if sl_g is None:
             continue
-        crop = full[sl] == k
+        gy = slice(sl_g[0].start * s, min(sl_g[0].stop * s, R1 - R0))
+        gx = slice(sl_g[1].start * s, min(sl_g[1].stop * s, C1 - C0))
+        crop = full[gy, gx] == k_obj
+        rows_in = np.flatnonzero(crop.any(axis=1))
+        if len(rows_in) == 0:
+            continue
+        cols_in = np.flatnonzero(crop.any(axis=0))
+        crop = crop[rows_in[0] : rows_in[-1] + 1, cols_in[0] : cols_in[-1] + 1]
         if int(np.count_nonzero(crop)) < config.min_object_points:
             continue
-        ys = slice(sl[0].start + R0, sl[0].stop + R0)
-        xs = slice(sl[1].start + C0, sl[1].stop + C0)
-        obj = _measure(frame, h_full, rays_x, rays_y, crop, ys, xs, k, e1, e2)
+        ys = slice(R0 + gy.start + int(rows_in[0]), R0 + gy.start + int(rows_in[-1]) + 1)
+        xs = slice(C0 + gx.start + int(cols_in[0]), C0 + gx.start + int(cols_in[-1]) + 1)
+        obj = _measure(frame, h_full, rays_x, rays_y, crop, ys, xs, k_obj, e1, e2)
         size = max(float(obj.extent_m.max()), 0.0)
         if (
             obj.extra["robust_top_height_m"] < config.min_object_height_m

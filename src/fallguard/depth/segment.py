@@ -49,38 +49,47 @@ def block_mean_depth(
     hh, ww = h // s, w // s
     v = valid[: hh * s, : ww * s]
     d = depth_m[: hh * s, : ww * s]
-    # Invalid pixels are NaN (Frame's contract) or out of range: 0 for the sums, a huge
-    # value for the block minimum. Full-resolution temporaries live in per-thread scratch
-    # buffers: fresh megabyte arrays each frame cost more in page faults than the maths.
-    z = scratch("block_z", d.shape, np.float32)
-    np.copyto(z, d)
+    # Invalid pixels are NaN (Frame's contract) or out of range: 0 for the sums and the
+    # block maximum (NaN * 0 stays NaN, hence the patch). Full-resolution temporaries live
+    # in per-thread scratch buffers: fresh megabyte arrays each frame cost more in page
+    # faults than the maths.
+    z = np.multiply(d, v, out=scratch("block_z", d.shape, np.float32))
     cv2.patchNaNs(z, 0.0)
-    np.multiply(z, v, out=z)
-    zb = scratch("block_zb", d.shape, np.float32)
-    np.copyto(zb, d)
-    cv2.patchNaNs(zb, 1e9)
-    # OpenCV's area resize is the block mean; erode/dilate anchored at the block's corner,
-    # sampled at block corners, are the block min/max.
-    area = s * s
+    # OpenCV's area resize is the block mean (and, of the valid flags, the valid fraction).
     zs = cv2.resize(z, (ww, hh), interpolation=cv2.INTER_AREA)
-    zs *= np.float32(area)
     v32 = scratch("block_v", d.shape, np.float32)
     np.copyto(v32, v)
-    cnt = cv2.resize(v32, (ww, hh), interpolation=cv2.INTER_AREA)  # float: exact counts
-    cnt *= np.float32(area)
-    kernel = np.ones((s, s), np.uint8)
-    tmp = scratch("block_tmp", d.shape, np.float32)
-    cv2.erode(zb, kernel, dst=tmp, anchor=(0, 0), borderType=cv2.BORDER_REPLICATE)
-    zmin = tmp[::s, ::s].copy()
-    cv2.dilate(z, kernel, dst=tmp, anchor=(0, 0), borderType=cv2.BORDER_REPLICATE)
-    zmax = tmp[::s, ::s].copy()
+    frac = cv2.resize(v32, (ww, hh), interpolation=cv2.INTER_AREA)
+    # Block min and max: pairwise over the block's rows (contiguous), then its columns.
+    # fmin skips NaN, so the minimum needs no patched copy.
+    zmin = _block_reduce(np.fmin, d, s)
+    zmax = _block_reduce(np.maximum, z, s)
     with np.errstate(invalid="ignore", divide="ignore"):
-        out = zs / cnt
-    step = zmin * np.float32(s * np.tan(np.radians(config.max_incidence_deg)) / fx_px)
-    straddle = (zmax - zmin) > step + np.float32(config.jump_k_sigma) * config.sigma_z_m(zmin)
-    enough = cnt >= np.float32(0.5 * area - 1e-3)
+        out = zs / frac
+    step = np.float32(s * np.tan(np.radians(config.max_incidence_deg)) / fx_px)
+    # Range above k * sigma_z(zmin) + the slope step: (k s2 zmin + step) zmin + k s0.
+    k = config.jump_k_sigma
+    thr = zmin * np.float32(k * config.noise_sigma2_per_m)
+    thr += step
+    thr *= zmin
+    thr += np.float32(k * config.noise_sigma0_m)
+    zmax -= zmin
+    with np.errstate(invalid="ignore"):
+        straddle = zmax > thr
+    enough = frac >= np.float32(0.5 - 1e-3 / (s * s))
     out[~enough] = np.nan
     return out, straddle & enough
+
+
+def _block_reduce(op: np.ufunc, img: np.ndarray, s: int) -> np.ndarray:
+    """``op``-reduction of the ``s x s`` blocks of ``img`` (H, W) -> (H // s, W // s)."""
+    rows = op(img[0::s], img[1::s]) if s > 1 else img
+    for i in range(2, s):
+        op(rows, img[i::s], out=rows)
+    out = op(rows[:, 0::s], rows[:, 1::s])
+    for j in range(2, s):
+        op(out, rows[:, j::s], out=out)
+    return out
 
 
 _SCRATCH = threading.local()

@@ -117,57 +117,78 @@ def _shift_pairs(axis: int):
     return (slice(0, -1), slice(None)), (slice(1, None), slice(None))
 
 
+def _nan_padded(img: np.ndarray, where: np.ndarray, pad: int) -> np.ndarray:
+    """``img`` (h, w) where ``where`` else NaN, with a NaN border of ``pad`` pixels."""
+    h, w = img.shape
+    out = np.full((h + 2 * pad, w + 2 * pad), np.nan, dtype=np.float32)
+    inner = out[pad : pad + h, pad : pad + w]
+    np.copyto(inner, img, where=where)
+    return out
+
+
 def continuity_links(
-    depth_m: np.ndarray, candidate: np.ndarray, fx_px: float, config: DepthConfig
+    z: np.ndarray,
+    inv: np.ndarray,
+    sigma: np.ndarray,
+    candidate: np.ndarray,
+    fx_px: float,
+    config: DepthConfig,
 ) -> tuple[np.ndarray, np.ndarray]:
     """4-neighbour links between candidates whose depths are continuous.
 
-    A link (i, i + 1) is cut when the depth step is larger than a surface at
-    ``max_incidence_deg`` makes, or when the inverse-depth step lies outside the range of
-    the two sides' own slopes (``w[i] - w[i-1]`` and ``w[i+2] - w[i+1]``) by more than
-    ``jump_k_sigma`` noise sigmas: an occluding edge, even a small one in front of a
-    steep surface (a crease, convex or concave, steps between the two slopes).
+    ``z`` (h, w) float32 is the depth of the candidates (1 elsewhere), ``inv`` its inverse
+    and ``sigma`` its noise (metres). A link (i, i + 1) is cut when the depth step is
+    larger than a surface at ``max_incidence_deg`` makes, or when the inverse-depth step
+    lies outside the range of the two sides' own slopes (``w[i] - w[i-1]`` and
+    ``w[i+2] - w[i+1]``) by more than ``jump_k_sigma`` noise sigmas: an occluding edge,
+    even a small one in front of a steep surface (a crease, convex or concave, steps
+    between the two slopes).
 
     Returns ``right`` (h, w - 1), link (r, c)-(r, c + 1), and ``down`` (h - 1, w).
     """
-    z = np.where(candidate, depth_m, 1.0).astype(np.float32)
-    inv = np.where(candidate, 1.0 / z, np.nan).astype(np.float32)
-    sigma = config.sigma_z_m(z)
     step = np.float32(np.tan(np.radians(config.max_incidence_deg)) / fx_px)
     thr = z * step + np.float32(config.jump_k_sigma * np.sqrt(2.0)) * sigma
     # Noise of a second difference of inverse depth (sigma_z / z^2, three samples).
     thr_w = np.float32(config.jump_k_sigma * np.sqrt(6.0)) * sigma / (z * z)
+    # Inverse depth with a NaN border: every neighbour difference is one subtraction.
+    wp = _nan_padded(inv, candidate, 1)
+    h, w = z.shape
     out = []
     for axis in (1, 0):
         a, b = _shift_pairs(axis)
-        dz = np.abs(z[a] - z[b])
-        ok = candidate[a] & candidate[b] & (dz <= np.maximum(thr[a], thr[b]))
-        pad = [(0, 0), (0, 0)]
-        pad[axis] = (1, 1)
-        wp = np.pad(inv, pad, constant_values=np.nan)
-        n = inv.shape[axis]
+        dz = np.subtract(z[a], z[b])
+        np.abs(dz, out=dz)
+        ok = candidate[a] & candidate[b]
+        ok &= dz <= np.maximum(thr[a], thr[b])
+        # diff[j] = w[j] - w[j - 1] over the padded line; link i: its own step is
+        # diff[i + 1], the slopes on its two sides diff[i] and diff[i + 2].
+        n = w if axis == 1 else h
+        diff = np.diff(wp[1:-1, :] if axis == 1 else wp[:, 1:-1], axis=axis)
 
         def sl(lo: int, _axis: int = axis, _n: int = n) -> tuple[slice, slice]:
             idx = [slice(None), slice(None)]
             idx[_axis] = slice(lo, lo + _n - 1)
             return tuple(idx)
 
-        w_prev, w_a, w_b, w_next = wp[sl(0)], wp[sl(1)], wp[sl(2)], wp[sl(3)]
-        dw = w_b - w_a
-        s_l = w_a - w_prev  # NaN where the side has no sample
-        s_r = w_next - w_b
-        lo = np.fmin(s_l, s_r)
-        hi = np.fmax(s_l, s_r)
+        dw, s_l, s_r = diff[sl(1)], diff[sl(0)], diff[sl(2)]  # s_l, s_r NaN without a side
         tw = np.maximum(thr_w[a], thr_w[b])
+        hi = np.fmax(s_l, s_r)
+        hi += tw
+        lo = np.fmin(s_l, s_r)
+        lo -= tw
         # A crease (convex or concave) steps between the two slopes; a jump outside both.
         with np.errstate(invalid="ignore"):
-            jump = (dw > hi + tw) | (dw < lo - tw)  # no slope on either side -> no cut
-        out.append(ok & ~jump)
+            jump = dw > hi  # no slope on either side: NaN, no cut
+            jump |= dw < lo
+        ok &= ~jump
+        out.append(ok)
     return out[0], out[1]
 
 
 def concave_creases(
-    depth_m: np.ndarray,
+    z: np.ndarray,
+    inv: np.ndarray,
+    sigma: np.ndarray,
     candidate: np.ndarray,
     smooth_mask: np.ndarray,
     fx_px: float,
@@ -176,34 +197,35 @@ def concave_creases(
 ) -> np.ndarray:
     """Pixels where the surface bends concavely (a valley seen from the camera).
 
-    The inverse depth is box-smoothed over ``smooth_mask`` (candidates away from depth
-    jumps, so that no surface is smoothed into another); the largest eigenvalue of its
-    Hessian (step ``crease_step_px``) times ``fx * z * step`` is the change of the
-    surface's normalized slope across the pixel, about the sine of the bend angle.
-    A pixel is a crease when that exceeds both ``sin(concave_crease_deg)`` and
-    ``crease_k_sigma`` times its noise (from the depth noise model).
-    Returns (h, w) bool.
+    ``z``, ``inv``, ``sigma`` as in :func:`continuity_links`. The inverse depth is
+    box-smoothed over ``smooth_mask`` (candidates away from depth jumps, so that no
+    surface is smoothed into another); the largest eigenvalue of its Hessian (step
+    ``crease_step_px``) times ``fx * z * step`` is the change of the surface's normalized
+    slope across the pixel, about the sine of the bend angle. A pixel is a crease when
+    that exceeds both ``sin(concave_crease_deg)`` and ``crease_k_sigma`` times its noise
+    (from the depth noise model). Returns (h, w) bool.
     """
     k = config.smooth_window_px
     s = config.crease_step_px
-    z = np.where(candidate, depth_m, 1.0).astype(np.float32)
+    h, w = z.shape
     m32 = smooth_mask.astype(np.float32)
-    inv = np.where(smooth_mask, 1.0 / z, 0.0).astype(np.float32)
     cnt = _box(m32, k)
     full_window = np.float32(k * k * window_fill)
+    # The smoothed inverse depth, written straight into a NaN-bordered buffer for the
+    # shifted stencils. Windows cut by the outline are biased (their mean sits
+    # off-centre): no crease there.
+    wp = np.full((h + 2 * s, w + 2 * s), np.nan, dtype=np.float32)
+    wb = wp[s : s + h, s : s + w]
     with np.errstate(invalid="ignore", divide="ignore"):
-        wb = _box(inv, k) / cnt
-    # Windows cut by the outline are biased (their mean sits off-centre): no crease there.
-    wb[~smooth_mask | (cnt < full_window)] = np.nan
-    wp = np.pad(wb, s, constant_values=np.nan)
-    h, w = wb.shape
+        np.divide(_box(inv * m32, k), cnt, out=wb)
+    np.copyto(wb, np.nan, where=~smooth_mask | (cnt < full_window))
 
     def at(dr: int, dc: int) -> np.ndarray:
         return wp[s + dr : s + dr + h, s + dc : s + dc + w]
 
     # sigma_z / z^2 is the noise of inverse depth; kappa scales it by fx * z. Per stencil
     # step, ``scale`` turns a second difference into kappa over its threshold.
-    noise = np.float32(fx_px) * config.sigma_z_m(z) / z
+    noise = np.float32(fx_px) * sigma / z
     sin_min = np.float32(np.sin(np.radians(config.concave_crease_deg)))
     steps = (s, 1) if s > 1 else (1,)
     scale = {}
@@ -224,7 +246,10 @@ def concave_creases(
             r *= scale[step]
             if inv_len != 1.0:
                 r *= inv_len
-            best = r if best is None else np.where(np.isnan(best), r, best)
+            if best is None:
+                best = r
+            else:
+                np.copyto(best, r, where=np.isnan(best))
         np.fmax(ratio, best, out=ratio)
     return candidate & (ratio > 1.0)
 
@@ -242,26 +267,31 @@ def _noise_gain(window_px: int, step_px: int) -> float:
 
 def link_masks(
     depth_m: np.ndarray, candidate: np.ndarray, fx_px: float, config: DepthConfig
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Continuity links and concave-crease pixels of a grid.
+) -> tuple[np.ndarray, np.ndarray]:
+    """Ends of cut continuity links and concave-crease pixels of a grid.
 
-    Returns ``right`` (h, w - 1), ``down`` (h - 1, w) continuity links and the crease
-    mask (h, w).
+    Returns the pixels at either end of a cut 4-neighbour link (depth jumps) and the
+    crease pixels, both (h, w) bool.
     """
-    right, down = continuity_links(depth_m, candidate, fx_px, config)
+    z = depth_m.astype(np.float32, copy=True)
+    np.copyto(z, np.float32(1.0), where=~candidate)
+    inv = np.float32(1.0) / z
+    sigma = config.sigma_z_m(z)
+    right, down = continuity_links(z, inv, sigma, candidate, fx_px, config)
+    ends = np.zeros(candidate.shape, dtype=bool)
+    for link, axis in ((right, 1), (down, 0)):
+        a, b = _shift_pairs(axis)
+        cut = candidate[a] & candidate[b]
+        cut &= ~link
+        ends[a] |= cut
+        ends[b] |= cut
     # Pixels at a depth jump, and the half window next to them, are not smoothed over.
-    jump_r = candidate[:, :-1] & candidate[:, 1:] & ~right
-    jump_d = candidate[:-1, :] & candidate[1:, :] & ~down
-    jump = np.zeros(candidate.shape, dtype=bool)
-    jump[:, :-1] |= jump_r
-    jump[:, 1:] |= jump_r
-    jump[:-1, :] |= jump_d
-    jump[1:, :] |= jump_d
     r = config.smooth_window_px // 2
+    jump = ends
     if r > 0:
-        jump = cv2.dilate(jump.view(np.uint8), np.ones((2 * r + 1, 2 * r + 1), np.uint8)) > 0
-    crease = concave_creases(depth_m, candidate, candidate & ~jump, fx_px, config)
-    return right, down, crease
+        jump = cv2.dilate(ends.view(np.uint8), np.ones((2 * r + 1, 2 * r + 1), np.uint8)) > 0
+    crease = concave_creases(z, inv, sigma, candidate, candidate & ~jump, fx_px, config)
+    return ends, crease
 
 
 def grow_regions(
@@ -287,14 +317,8 @@ def grow_regions(
     n : int
         Number of regions.
     """
-    right, down, crease = link_masks(depth_m, candidate, fx_px, config)
-    edge = crease.copy()
-    cut_r = candidate[:, :-1] & candidate[:, 1:] & ~right
-    cut_d = candidate[:-1, :] & candidate[1:, :] & ~down
-    edge[:, :-1] |= cut_r
-    edge[:, 1:] |= cut_r
-    edge[:-1, :] |= cut_d
-    edge[1:, :] |= cut_d
+    edge, crease = link_masks(depth_m, candidate, fx_px, config)
+    edge |= crease
     if edges is not None:
         edge |= edges
     edge = cv2.dilate(edge.view(np.uint8), np.ones((3, 3), np.uint8)).view(bool)

@@ -133,27 +133,36 @@ def _refine(
     points near the inlier threshold (the foot of a wall, the edge of a box) barely pull.
     ``pts`` is (3, N) float32 (one contiguous row per coordinate). Elementwise sums, not
     BLAS: multi-threaded BLAS on these small products costs more than it saves.
+    ``weights`` and ``thr`` are (N,) float32.
     """
+    # Moments about a fixed reference point (the samples' mean) in float64: the plane's
+    # covariance then needs no second pass over centred points.
+    ref = pts.mean(axis=1, dtype=np.float64)
+    q = pts.astype(np.float64)
+    q -= ref[:, None]
+    inv_thr = np.float32(1.0) / thr
     for _ in range(iterations):
-        r = np.abs(_plane_distance(pts, normal, offset))
-        inl = r <= thr
-        if np.count_nonzero(inl) < 3:
+        # Tukey's biweight (1 - (r / thr)^2)^2, zero beyond the threshold.
+        u = _plane_distance(pts, normal, offset)
+        u *= inv_thr
+        np.multiply(u, u, out=u)
+        np.subtract(np.float32(1.0), u, out=u)
+        np.maximum(u, np.float32(0.0), out=u)
+        if np.count_nonzero(u) < 3:
             break
-        p = pts[:, inl].astype(np.float64)
-        tukey = (1.0 - (r[inl] / thr[inl]) ** 2) ** 2
-        wgt = weights[inl].astype(np.float64) * tukey
-        wsum = wgt.sum()
-        c = (p * wgt).sum(axis=1) / wsum
-        q = p - c[:, None]
-        cov = np.empty((3, 3))
-        for i in range(3):
-            for j in range(i, 3):
-                cov[i, j] = cov[j, i] = float((q[i] * q[j] * wgt).sum())
+        np.multiply(u, u, out=u)
+        u *= weights
+        wgt = u.astype(np.float64)
+        wsum = float(wgt.sum())
+        wq = q * wgt  # (3, N)
+        m = wq.sum(axis=1) / wsum  # centroid - ref
+        # Sums of products by einsum's own loops (no BLAS threads).
+        cov = np.einsum("in,jn->ij", wq, q) / wsum - np.multiply.outer(m, m)
         _, vecs = np.linalg.eigh(cov)
         n = vecs[:, 0]  # smallest eigenvalue: the plane normal
         if n @ normal < 0:
             n = -n
-        normal, offset = n, float(-n @ c)
+        normal, offset = n, float(-n @ (m + ref))
     return normal, offset
 
 

@@ -82,9 +82,7 @@ class PipelineConfig:
     threads : int
         CPU threads per model forward pass.
     detector_threads : int or None
-        Threads of the detector's forward pass. None: 1 with ``parallel_paths`` (the
-        other core runs the depth path meanwhile; measured fastest by ``fallguard bench
-        pipeline`` on 2 cores), else ``threads``.
+        Threads of the detector's forward pass; None: ``threads``.
     footprint_points : int
         Points per depth object (subsampled) kept as its world footprint for the map rule.
     parallel_paths : bool
@@ -228,19 +226,23 @@ class Pipeline:
         self._pool = None  # the RGB path's worker thread, made on first use
         self.rules = RulesConfig.from_file(cfg.rules_file)
         self.semantic_map: SemanticMap | None = load_map(cfg.map_file) if cfg.map_file else None
-        self.detector = load_detector(
-            cfg.detector,
-            cfg.detector_path,
-            score_threshold=cfg.detector_score_threshold,
-            intra_op_threads=cfg.detector_threads or (1 if cfg.parallel_paths else cfg.threads),
-        )
-        self.classifier = None
-        if cfg.classifier != "none":
-            from fallguard.models.classifier import load_classifier
+        from fallguard.models._onnx import no_spinning
 
-            self.classifier = load_classifier(
-                cfg.classifier, cfg.classifier_path, intra_op_threads=cfg.threads
+        # Two onnxruntime sessions and numpy share the cores: no busy-waiting threads.
+        with no_spinning():
+            self.detector = load_detector(
+                cfg.detector,
+                cfg.detector_path,
+                score_threshold=cfg.detector_score_threshold,
+                intra_op_threads=cfg.detector_threads or cfg.threads,
             )
+            self.classifier = None
+            if cfg.classifier != "none":
+                from fallguard.models.classifier import load_classifier
+
+                self.classifier = load_classifier(
+                    cfg.classifier, cfg.classifier_path, intra_op_threads=cfg.threads
+                )
         self.naming = dataclasses.replace(
             cfg.naming, top_k=cfg.classify_top_k, max_objects=cfg.max_classified_objects
         )

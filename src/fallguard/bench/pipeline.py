@@ -82,15 +82,15 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             PipelineConfig(threads=args.threads, classify_matched_objects=True),
         ),
         # Alternatives, to choose the defaults from: the two paths one after the other,
-        # classification overlapping the detector, and a detector using all threads.
+        # classification overlapping the detector, and a one-thread detector.
         ("serial paths", PipelineConfig(threads=args.threads, parallel_paths=False)),
         (
             "parallel, classify while detecting",
             PipelineConfig(threads=args.threads, classify_while_detecting=True),
         ),
         (
-            f"parallel, {args.threads}-thread detector",
-            PipelineConfig(threads=args.threads, detector_threads=args.threads),
+            "parallel, 1-thread detector",
+            PipelineConfig(threads=args.threads, detector_threads=1),
         ),
     ]
     results = []

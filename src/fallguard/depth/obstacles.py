@@ -59,17 +59,32 @@ def _measure(
     ``heights_m`` (H, W) are heights above the floor; ``rays_x`` (W,), ``rays_y`` (H,)
     are ``(u - cx) / fx`` and ``(v - cy) / fy``.
     """
-    z = frame.depth_m[ys, xs][crop]
-    x = (frame.depth_m[ys, xs] * rays_x[None, xs])[crop]
-    y = (frame.depth_m[ys, xs] * rays_y[ys, None])[crop]
+    z_box = frame.depth_m[ys, xs]
     h = heights_m[ys, xs][crop]
+    n_points = len(h)
     # Nearest-rank percentiles by one partial sort.
-    ranks = [min(len(h) - 1, int(len(h) * q / 100.0)) for q in _PERCENTILES]
+    ranks = [min(n_points - 1, int(n_points * q / 100.0)) for q in _PERCENTILES]
     bottom, robust_top, top = (float(q) for q in np.partition(h, ranks)[ranks])
+    # Centroid from the object's depth summed per column and per row: x = z (u - cx) / fx,
+    # so sum(x) = sum over columns of rays_x * (column sum of z); likewise y.
+    z_obj = np.multiply(z_box, crop)
+    cv2.patchNaNs(z_obj, 0.0)  # NaN * 0 outside the object
+    col_sum = cv2.reduce(z_obj, 0, cv2.REDUCE_SUM, dtype=cv2.CV_64F).ravel()
+    row_sum = cv2.reduce(z_obj, 1, cv2.REDUCE_SUM, dtype=cv2.CV_64F).ravel()
+    centroid = np.array(
+        [
+            float((rays_x[xs] * col_sum).sum()),
+            float((rays_y[ys] * row_sum).sum()),
+            float(col_sum.sum()),
+        ]
+    ) / float(n_points)
     # Footprint: the points projected on the floor's two in-plane axes. A few thousand
     # points give the same hull within millimetres, at a fraction of the cost.
-    step = max(1, len(z) // _HULL_MAX_POINTS)
-    xs_, ys_, zs_ = x[::step], y[::step], z[::step]
+    step = max(1, n_points // _HULL_MAX_POINTS)
+    rr, cc = np.divmod(np.flatnonzero(crop)[::step], crop.shape[1])
+    zs_ = z_box[rr, cc]
+    xs_ = zs_ * rays_x[xs][cc]
+    ys_ = zs_ * rays_y[ys][rr]
     xy = np.empty((len(zs_), 2), dtype=np.float32)
     xy[:, 0] = xs_ * np.float32(e1[0]) + ys_ * np.float32(e1[1]) + zs_ * np.float32(e1[2])
     xy[:, 1] = xs_ * np.float32(e2[0]) + ys_ * np.float32(e2[1]) + zs_ * np.float32(e2[2])
@@ -77,9 +92,6 @@ def _measure(
     (_, _), (len1, len2), _ = cv2.minAreaRect(hull)
     length, width = max(len1, len2), min(len1, len2)
     area = float(cv2.contourArea(hull))
-    centroid = np.array(
-        [x.mean(dtype=np.float64), y.mean(dtype=np.float64), z.mean(dtype=np.float64)]
-    )
     world = (
         transform_points(frame.T_world_camera, centroid)
         if frame.T_world_camera is not None
@@ -96,7 +108,7 @@ def _measure(
         top_height_m=top,
         bottom_height_m=bottom,
         footprint_area_m2=area,
-        n_points=len(z),
+        n_points=n_points,
         mean_color=np.round(cv2.mean(frame.color[ys, xs], crop.view(np.uint8))[:3]).astype(
             np.uint8
         ),

@@ -117,13 +117,11 @@ def _shift_pairs(axis: int):
     return (slice(0, -1), slice(None)), (slice(1, None), slice(None))
 
 
-def _nan_padded(img: np.ndarray, where: np.ndarray, pad: int) -> np.ndarray:
-    """``img`` (h, w) where ``where`` else NaN, with a NaN border of ``pad`` pixels."""
-    h, w = img.shape
-    out = np.full((h + 2 * pad, w + 2 * pad), np.nan, dtype=np.float32)
-    inner = out[pad : pad + h, pad : pad + w]
-    np.copyto(inner, img, where=where)
-    return out
+# The link and crease tests run on grids padded with non-candidates and flattened: a
+# neighbour at (dr, dc) is then a fixed offset dr * width + dc, and every shifted operand
+# is one contiguous run (row-by-row views cost numpy several times more on these grids).
+# Rows and columns of padding wrap into each other harmlessly: they are not candidates
+# and their inverse depth is NaN.
 
 
 def continuity_links(
@@ -136,42 +134,37 @@ def continuity_links(
 ) -> tuple[np.ndarray, np.ndarray]:
     """4-neighbour links between candidates whose depths are continuous.
 
-    ``z`` (h, w) float32 is the depth of the candidates (1 elsewhere), ``inv`` its inverse
-    and ``sigma`` its noise (metres). A link (i, i + 1) is cut when the depth step is
-    larger than a surface at ``max_incidence_deg`` makes, or when the inverse-depth step
-    lies outside the range of the two sides' own slopes (``w[i] - w[i-1]`` and
-    ``w[i+2] - w[i+1]``) by more than ``jump_k_sigma`` noise sigmas: an occluding edge,
-    even a small one in front of a steep surface (a crease, convex or concave, steps
-    between the two slopes).
+    All inputs are (H, W) grids with a border of at least one non-candidate pixel:
+    ``z`` float32 is the depth of the candidates (1 elsewhere), ``inv`` its inverse (NaN
+    off the candidates) and ``sigma`` its noise (metres). A link (i, i + 1) is cut when
+    the depth step is larger than a surface at ``max_incidence_deg`` makes, or when the
+    inverse-depth step lies outside the range of the two sides' own slopes
+    (``w[i] - w[i-1]`` and ``w[i+2] - w[i+1]``) by more than ``jump_k_sigma`` noise
+    sigmas: an occluding edge, even a small one in front of a steep surface (a crease,
+    convex or concave, steps between the two slopes).
 
-    Returns ``right`` (h, w - 1), link (r, c)-(r, c + 1), and ``down`` (h - 1, w).
+    Returns ``right`` and ``down`` (H, W) bool: the link from each pixel to its right and
+    lower neighbour (False on the border).
     """
     step = np.float32(np.tan(np.radians(config.max_incidence_deg)) / fx_px)
     thr = z * step + np.float32(config.jump_k_sigma * np.sqrt(2.0)) * sigma
     # Noise of a second difference of inverse depth (sigma_z / z^2, three samples).
     thr_w = np.float32(config.jump_k_sigma * np.sqrt(6.0)) * sigma / (z * z)
-    # Inverse depth with a NaN border: every neighbour difference is one subtraction.
-    wp = _nan_padded(inv, candidate, 1)
-    h, w = z.shape
+    zf, tf, twf, cf, wf = (x.ravel() for x in (z, thr, thr_w, candidate, inv))
+    n = zf.size
     out = []
-    for axis in (1, 0):
-        a, b = _shift_pairs(axis)
-        dz = np.subtract(z[a], z[b])
+    for off in (1, z.shape[1]):  # right, down
+        # Links j -> j + off for j in [off, n - 2 off): both slopes exist in the array.
+        a, b = slice(off, n - 2 * off), slice(2 * off, n - off)
+        dz = np.subtract(zf[a], zf[b])
         np.abs(dz, out=dz)
-        ok = candidate[a] & candidate[b]
-        ok &= dz <= np.maximum(thr[a], thr[b])
-        # diff[j] = w[j] - w[j - 1] over the padded line; link i: its own step is
-        # diff[i + 1], the slopes on its two sides diff[i] and diff[i + 2].
-        n = w if axis == 1 else h
-        diff = np.diff(wp[1:-1, :] if axis == 1 else wp[:, 1:-1], axis=axis)
-
-        def sl(lo: int, _axis: int = axis, _n: int = n) -> tuple[slice, slice]:
-            idx = [slice(None), slice(None)]
-            idx[_axis] = slice(lo, lo + _n - 1)
-            return tuple(idx)
-
-        dw, s_l, s_r = diff[sl(1)], diff[sl(0)], diff[sl(2)]  # s_l, s_r NaN without a side
-        tw = np.maximum(thr_w[a], thr_w[b])
+        ok = cf[a] & cf[b]
+        ok &= dz <= np.maximum(tf[a], tf[b])
+        # diff[j] = w[j + off] - w[j]: link j's own step is diff[j], the slopes on its
+        # two sides diff[j - off] and diff[j + off] (NaN without a side).
+        diff = wf[off:] - wf[:-off]
+        dw, s_l, s_r = diff[a], diff[0 : n - 3 * off], diff[2 * off : n - off]
+        tw = np.maximum(twf[a], twf[b])
         hi = np.fmax(s_l, s_r)
         hi += tw
         lo = np.fmin(s_l, s_r)
@@ -181,7 +174,9 @@ def continuity_links(
             jump = dw > hi  # no slope on either side: NaN, no cut
             jump |= dw < lo
         ok &= ~jump
-        out.append(ok)
+        link = np.zeros(n, dtype=bool)
+        link[a] = ok
+        out.append(link.reshape(z.shape))
     return out[0], out[1]
 
 
@@ -197,44 +192,47 @@ def concave_creases(
 ) -> np.ndarray:
     """Pixels where the surface bends concavely (a valley seen from the camera).
 
-    ``z``, ``inv``, ``sigma`` as in :func:`continuity_links`. The inverse depth is
+    ``z``, ``sigma`` as in :func:`continuity_links` and ``inv`` = 1 / z (finite), on
+    grids with a border of at least ``crease_step_px + 1`` non-candidate pixels. The
+    inverse depth is
     box-smoothed over ``smooth_mask`` (candidates away from depth jumps, so that no
     surface is smoothed into another); the largest eigenvalue of its Hessian (step
     ``crease_step_px``) times ``fx * z * step`` is the change of the surface's normalized
     slope across the pixel, about the sine of the bend angle. A pixel is a crease when
     that exceeds both ``sin(concave_crease_deg)`` and ``crease_k_sigma`` times its noise
-    (from the depth noise model). Returns (h, w) bool.
+    (from the depth noise model). Returns (H, W) bool.
     """
     k = config.smooth_window_px
     s = config.crease_step_px
-    h, w = z.shape
     m32 = smooth_mask.astype(np.float32)
     cnt = _box(m32, k)
     full_window = np.float32(k * k * window_fill)
-    # The smoothed inverse depth, written straight into a NaN-bordered buffer for the
-    # shifted stencils. Windows cut by the outline are biased (their mean sits
-    # off-centre): no crease there.
-    wp = np.full((h + 2 * s, w + 2 * s), np.nan, dtype=np.float32)
-    wb = wp[s : s + h, s : s + w]
     with np.errstate(invalid="ignore", divide="ignore"):
-        np.divide(_box(inv * m32, k), cnt, out=wb)
-    np.copyto(wb, np.nan, where=~smooth_mask | (cnt < full_window))
+        wb = _box(inv * m32, k) / cnt
+    # Windows cut by the outline are biased (their mean sits off-centre): no crease there.
+    wb[~smooth_mask | (cnt < full_window)] = np.nan
+    width = wb.shape[1]
+    wf = wb.ravel()
+    # The rows that may hold candidates: [s + 1, H - s - 1), flattened.
+    lo_i, hi_i = (s + 1) * width, wf.size - (s + 1) * width
 
     def at(dr: int, dc: int) -> np.ndarray:
-        return wp[s + dr : s + dr + h, s + dc : s + dc + w]
+        o = dr * width + dc
+        return wf[lo_i + o : hi_i + o]
 
+    zf = z.ravel()[lo_i:hi_i]
     # sigma_z / z^2 is the noise of inverse depth; kappa scales it by fx * z. Per stencil
     # step, ``scale`` turns a second difference into kappa over its threshold.
-    noise = np.float32(fx_px) * sigma / z
+    noise = np.float32(fx_px) * sigma.ravel()[lo_i:hi_i] / zf
     sin_min = np.float32(np.sin(np.radians(config.concave_crease_deg)))
     steps = (s, 1) if s > 1 else (1,)
     scale = {}
     for step in steps:
         thr = noise * np.float32(config.crease_k_sigma * _noise_gain(k, step))
         np.maximum(thr, sin_min, out=thr)
-        scale[step] = (np.float32(fx_px / step) * z) / thr
-    c2 = 2.0 * wb
-    ratio = np.zeros(wb.shape, dtype=np.float32)
+        scale[step] = (np.float32(fx_px / step) * zf) / thr
+    c2 = 2.0 * at(0, 0)
+    ratio = np.zeros(c2.shape, dtype=np.float32)
     # Directional second differences along rows, columns and both diagonals; where the
     # long stencil leaves the surface (near its outline), the one-pixel stencil decides.
     for dr, dc in ((0, 1), (1, 0), (1, 1), (1, -1)):
@@ -251,7 +249,9 @@ def concave_creases(
             else:
                 np.copyto(best, r, where=np.isnan(best))
         np.fmax(ratio, best, out=ratio)
-    return candidate & (ratio > 1.0)
+    crease = np.zeros(wf.size, dtype=bool)
+    crease[lo_i:hi_i] = ratio > 1.0
+    return candidate & crease.reshape(wb.shape)
 
 
 @functools.lru_cache(maxsize=64)
@@ -273,16 +273,24 @@ def link_masks(
     Returns the pixels at either end of a cut 4-neighbour link (depth jumps) and the
     crease pixels, both (h, w) bool.
     """
-    z = depth_m.astype(np.float32, copy=True)
-    np.copyto(z, np.float32(1.0), where=~candidate)
+    h, w = candidate.shape
+    p = max(1, config.crease_step_px) + 1  # the border the flattened stencils need
+    inner = (slice(p, p + h), slice(p, p + w))
+    cand = np.zeros((h + 2 * p, w + 2 * p), dtype=bool)
+    cand[inner] = candidate
+    cand_u8 = cand.view(np.uint8)
+    z = np.ones(cand.shape, dtype=np.float32)
+    cv2.copyTo(np.ascontiguousarray(depth_m, dtype=np.float32), candidate.view(np.uint8), z[inner])
     inv = np.float32(1.0) / z
+    inv_nan = np.full(cand.shape, np.nan, dtype=np.float32)
+    cv2.copyTo(inv, cand_u8, inv_nan)
     sigma = config.sigma_z_m(z)
-    right, down = continuity_links(z, inv, sigma, candidate, fx_px, config)
-    ends = np.zeros(candidate.shape, dtype=bool)
+    right, down = continuity_links(z, inv_nan, sigma, cand, fx_px, config)
+    ends = np.zeros(cand.shape, dtype=bool)
     for link, axis in ((right, 1), (down, 0)):
         a, b = _shift_pairs(axis)
-        cut = candidate[a] & candidate[b]
-        cut &= ~link
+        cut = cand[a] & cand[b]
+        cut &= ~link[a]
         ends[a] |= cut
         ends[b] |= cut
     # Pixels at a depth jump, and the half window next to them, are not smoothed over.
@@ -290,8 +298,8 @@ def link_masks(
     jump = ends
     if r > 0:
         jump = cv2.dilate(ends.view(np.uint8), np.ones((2 * r + 1, 2 * r + 1), np.uint8)) > 0
-    crease = concave_creases(z, inv, sigma, candidate, candidate & ~jump, fx_px, config)
-    return ends, crease
+    crease = concave_creases(z, inv, sigma, cand, cand & ~jump, fx_px, config)
+    return ends[inner], crease[inner]
 
 
 def grow_regions(

@@ -182,14 +182,22 @@ def detect_obstacles(
     with np.errstate(invalid="ignore"):
         cand = valid_g & (heights_g > margin_g) & (heights_g < config.max_object_height_m)
     min_grid_points = max(1, config.min_object_points // (s * s))
-    # Segment only the box around the candidates (objects rarely fill the view).
-    rows = np.flatnonzero(cand.any(axis=1))
-    cols = np.flatnonzero(cand.any(axis=0))
-    if len(rows) == 0:
+    # Segment only the box around the candidate clusters (8-connected) that can hold an
+    # object: a smaller cluster has no region-growing seed and, apart from the others,
+    # cannot change their segmentation. The box's margin covers what decides a pixel's
+    # edges (the stencils' reach) around every pixel that may join an object (within the
+    # join distance of a seed).
+    _, _, stats, _ = cv2.connectedComponentsWithStats(cand.view(np.uint8), connectivity=8)
+    big = stats[1:][stats[1:, cv2.CC_STAT_AREA] >= min_grid_points]
+    if len(big) == 0:
         return floor, []
-    pad = config.smooth_window_px + 2 * config.crease_step_px + 2
-    r0, r1 = max(0, rows[0] - pad), min(cand.shape[0], rows[-1] + pad + 1)
-    c0, c1 = max(0, cols[0] - pad), min(cand.shape[1], cols[-1] + pad + 1)
+    reach = config.smooth_window_px + 2 * config.crease_step_px + 2
+    pad = reach + config.smooth_window_px + config.crease_step_px
+    top, left = big[:, cv2.CC_STAT_TOP], big[:, cv2.CC_STAT_LEFT]
+    bottom = top + big[:, cv2.CC_STAT_HEIGHT]
+    right = left + big[:, cv2.CC_STAT_WIDTH]
+    r0, r1 = max(0, int(top.min()) - pad), min(cand.shape[0], int(bottom.max()) + pad)
+    c0, c1 = max(0, int(left.min()) - pad), min(cand.shape[1], int(right.max()) + pad)
     labels_crop, n_labels = grow_regions(
         zg[r0:r1, c0:c1],
         cand[r0:r1, c0:c1],

@@ -232,3 +232,21 @@ def test_size_vetoes_big_only_categories() -> None:
     assert (label, cat) == ("switch", "cable/electronics") and score == pytest.approx(0.2)
     assert choose_name([file_cabinet], 0.08, {"furniture": 0.3}) == ("unknown object", "other", 0.0)
     assert choose_name([file_cabinet], 0.9, {"furniture": 0.3})[1] == "furniture"
+
+
+def test_small_piece_in_an_image_filling_box_stays_apart() -> None:
+    # A wrong "diningtable" box over the whole floor must not swallow the cat inside it.
+    table = LocalizedDetection(
+        Detection2D((0.0, 40.0, 640.0, 480.0), 60, "diningtable", 0.44),
+        np.array([0.0, 0.3, 1.5]),
+        None,
+        "double_threshold",
+        9000,
+        False,
+        size_m=np.array([1.8, 1.2, 0.4]),
+    )
+    cat_piece = _named(_obj((111, 130, 270, 242), [-0.1, 0.3, 1.6]), [TABBY])  # 6 % of the box
+    fused = fuse([table], [cat_piece])
+    assert [f.sources for f in fused] == [("rgb",), ("depth",)]
+    assert fused[1].category == "animal"
+    assert len(fuse([table], [cat_piece], FusionConfig(min_area_ratio=0.0))) == 1

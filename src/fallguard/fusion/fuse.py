@@ -8,9 +8,10 @@ misses the part of the object inside the floor margin, and the RGB box holds som
 floor, so plain IoU understates the match) and their 3D positions are within
 ``max_distance_m`` (RGB: segmented box-centre position; depth: centroid), or, for the
 ``extent_categories`` (none by default; e.g. furniture), of the object's size
-(``extent_distance_factor`` times its larger box side).
-When the RGB detection has no 3D position, the box overlap alone decides, with the
-stricter ``min_box_overlap_no_3d``. Each depth object joins its best RGB detection (highest
+(``extent_distance_factor`` times its larger box side). When the RGB detection has no
+3D position, the box overlap alone decides, with the stricter ``min_box_overlap_no_3d``.
+A depth piece whose box is much smaller than the detection's (below ``min_area_ratio``
+of its area) is not part of it. Each depth object joins its best RGB detection (highest
 overlap, weighted by 3D closeness); one detection may absorb several depth pieces of
 the same object (a cat split at its legs, a chair's seat and wheels). Before matching,
 RGB detections of different classes on the same object (IoU >= ``duplicate_iou``, left
@@ -56,6 +57,9 @@ class FusionConfig:
         Intersection over the smaller box, for a match with 3D positions.
     min_box_overlap_no_3d : float
         The same when the RGB detection has no 3D position.
+    min_area_ratio : float
+        The depth piece's box must be at least this fraction of the detection's box: a
+        cat inside a wrong image-filling "diningtable" box stays a cat.
     max_distance_m : float
         Largest 3D distance between the two positions of one object ...
     extent_distance_factor : float
@@ -75,6 +79,7 @@ class FusionConfig:
 
     min_box_overlap: float = 0.3
     min_box_overlap_no_3d: float = 0.6
+    min_area_ratio: float = 0.1
     max_distance_m: float = 0.35
     extent_distance_factor: float = 0.6
     extent_categories: tuple[str, ...] = ()
@@ -209,7 +214,10 @@ def _same_object(rgb: LocalizedDetection, dep: NamedDepthObject, cfg: FusionConf
     The score is the box overlap weighted by 3D closeness, so a piece inside two boxes
     (a cat in front of a chair) joins the detection it is nearest to in 3D.
     """
-    overlap = box_overlap_min(rgb.detection.box_px, tuple(float(v) for v in dep.obj.bbox_px))
+    dep_box = tuple(float(v) for v in dep.obj.bbox_px)
+    overlap = box_overlap_min(rgb.detection.box_px, dep_box)
+    if _area(dep_box) < cfg.min_area_ratio * _area(rgb.detection.box_px):
+        return -1.0  # a small piece in a big box is another object (or the box is wrong)
     if rgb.position_camera_m is None:
         return overlap if overlap >= cfg.min_box_overlap_no_3d else -1.0
     dist = float(np.linalg.norm(rgb.position_camera_m - dep.obj.centroid_camera_m))

@@ -14,6 +14,7 @@ Walls and ceilings fail those tests, so a frame of one wall gives "no floor".
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 from fallguard.depth.config import DepthConfig
@@ -241,15 +242,17 @@ def fit_floor_organized(
     thr = (config.floor_inlier_k_sigma * config.sigma_z_m(z) + config.floor_inlier_min_m).astype(
         np.float32
     )
-    # All hypotheses against all samples in one broadcast (K, N): no BLAS threads.
-    n32 = normals.astype(np.float32)
-    pt = np.ascontiguousarray(pts.T)
-    resid = n32[:, 0:1] * pt[0]
-    resid += n32[:, 1:2] * pt[1]
-    resid += n32[:, 2:3] * pt[2]
-    resid += offsets.astype(np.float32)[:, None]
+    # All hypotheses against all samples in one (K, 4) x (4, N) product, by OpenCV's own
+    # gemm (no BLAS threads), inliers counted by cv2.reduce on the uint8 view of the mask.
+    planes = np.empty((len(normals), 4), dtype=np.float32)
+    planes[:, :3] = normals
+    planes[:, 3] = offsets
+    homog = np.ones((4, len(z)), dtype=np.float32)
+    homog[:3] = pts.T
+    resid = cv2.gemm(planes, homog, 1.0, None, 0.0)
     np.abs(resid, out=resid)
-    scores = np.count_nonzero(resid <= thr, axis=1)
+    inliers = np.less_equal(resid, thr[None, :])
+    scores = cv2.reduce(inliers.view(np.uint8), 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S).ravel()
     best = int(np.argmax(scores))
     normal, offset = normals[best], float(offsets[best])
 

@@ -38,9 +38,13 @@ def floor_basis(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     n = np.asarray(normal, dtype=np.float64)
     # Camera x projected on the floor is a stable first axis for a camera looking ahead.
     ref = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 0.0, 1.0])
-    e1 = ref - (ref @ n) * n
-    e1 /= np.linalg.norm(e1)
-    return e1, np.cross(n, e1)
+    e1 = ref - float(ref @ n) * n
+    e1 /= float(np.sqrt(e1 @ e1))
+    # n x e1, written out (np.cross costs more than the rest of this function).
+    e2 = np.array(
+        [n[1] * e1[2] - n[2] * e1[1], n[2] * e1[0] - n[0] * e1[2], n[0] * e1[1] - n[1] * e1[0]]
+    )
+    return e1, e2
 
 
 def _measure(

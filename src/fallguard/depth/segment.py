@@ -50,20 +50,24 @@ def block_mean_depth(
     v = valid[: hh * s, : ww * s]
     d = depth_m[: hh * s, : ww * s]
     # Invalid pixels are NaN (Frame's contract) or out of range: 0 for the sums and the
-    # block maximum (NaN * 0 stays NaN, hence the patch). Full-resolution temporaries live
-    # in per-thread scratch buffers: fresh megabyte arrays each frame cost more in page
-    # faults than the maths.
-    z = np.multiply(d, v, out=scratch("block_z", d.shape, np.float32))
-    cv2.patchNaNs(z, 0.0)
-    # OpenCV's area resize is the block mean (and, of the valid flags, the valid fraction).
+    # block maximum. Full-resolution temporaries live in per-thread scratch buffers: fresh
+    # megabyte arrays each frame cost more in page faults than the maths.
+    v8 = np.ascontiguousarray(v).view(np.uint8)
+    z = scratch("block_z", d.shape, np.float32)
+    z.fill(0.0)
+    cv2.copyTo(d, v8, z)
+    # OpenCV's area resize is the block mean. Of uint8 flags worth a multiple of the block
+    # area it is an exact integer: the valid fraction, without a float copy of the flags.
+    area = s * s
+    weight = area * (255 // area)
+    flags = np.multiply(v8, np.uint8(weight), out=scratch("block_flags", d.shape, np.uint8))
     zs = cv2.resize(z, (ww, hh), interpolation=cv2.INTER_AREA)
-    v32 = scratch("block_v", d.shape, np.float32)
-    np.copyto(v32, v)
-    frac = cv2.resize(v32, (ww, hh), interpolation=cv2.INTER_AREA)
+    frac = cv2.resize(flags, (ww, hh), interpolation=cv2.INTER_AREA).astype(np.float32)
+    frac /= np.float32(weight)
     # Block min and max: pairwise over the block's rows (contiguous), then its columns.
     # fmin skips NaN, so the minimum needs no patched copy.
-    zmin = _block_reduce(np.fmin, d, s)
-    zmax = _block_reduce(np.maximum, z, s)
+    zmin = _block_reduce(np.fmin, np.fmin, d, s)
+    zmax = _block_reduce(cv2.max, np.maximum, z, s)
     with np.errstate(invalid="ignore", divide="ignore"):
         out = zs / frac
     step = np.float32(s * np.tan(np.radians(config.max_incidence_deg)) / fx_px)
@@ -81,14 +85,20 @@ def block_mean_depth(
     return out, straddle & enough
 
 
-def _block_reduce(op: np.ufunc, img: np.ndarray, s: int) -> np.ndarray:
-    """``op``-reduction of the ``s x s`` blocks of ``img`` (H, W) -> (H // s, W // s)."""
-    rows = op(img[0::s], img[1::s]) if s > 1 else img
-    for i in range(2, s):
-        op(rows, img[i::s], out=rows)
-    out = op(rows[:, 0::s], rows[:, 1::s])
-    for j in range(2, s):
-        op(out, rows[:, j::s], out=out)
+def _block_reduce(op_rows, op_cols, img: np.ndarray, s: int) -> np.ndarray:
+    """Reduction of the ``s x s`` blocks of ``img`` (H, W) -> (H // s, W // s) by binary
+    operations: ``op_rows`` on whole rows (may be OpenCV's), ``op_cols`` on strided
+    columns (numpy's)."""
+    rows = img
+    if s > 1:
+        rows = op_rows(img[0::s], img[1::s])
+        for i in range(2, s):
+            rows = op_rows(rows, img[i::s])
+    out = rows[:, 0::s]
+    if s > 1:
+        out = op_cols(rows[:, 0::s], rows[:, 1::s])
+        for j in range(2, s):
+            out = op_cols(out, rows[:, j::s])
     return out
 
 

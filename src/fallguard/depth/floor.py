@@ -83,15 +83,21 @@ def _hypotheses(
     for _ in range(2):
         dr = rng.integers(-_LOCAL_RADIUS_CELLS, _LOCAL_RADIUS_CELLS + 1, size=n_hyp)
         dc = rng.integers(-_LOCAL_RADIUS_CELLS, _LOCAL_RADIUS_CELLS + 1, size=n_hyp)
-        r = np.clip(rows[first] + dr, 0, gh - 1)
-        c = np.clip(cols[first] + dc, 0, gw - 1)
+        # minimum/maximum: np.clip's overhead dominates on 128 elements.
+        r = np.minimum(np.maximum(rows[first] + dr, 0), gh - 1)
+        c = np.minimum(np.maximum(cols[first] + dc, 0), gw - 1)
         other = index[r, c]
         # Cells without a valid point fall back to a random point of the whole frame.
         fallback = rng.integers(0, len(pts), size=n_hyp)
         idx.append(np.where(other >= 0, other, fallback))
     p1, p2, p3 = (pts[i].astype(np.float64) for i in idx)
-    normals = np.cross(p2 - p1, p3 - p1)
-    norm = np.linalg.norm(normals, axis=1)
+    a, b = (p2 - p1).T, (p3 - p1).T
+    # a x b, written out (np.cross costs more than the rest of the sampling).
+    normals = np.stack(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]],
+        axis=1,
+    )
+    norm = np.sqrt(np.einsum("ij,ij->i", normals, normals))
     good = norm > 2.0 * _MIN_TRIANGLE_AREA_M2
     normals = normals[good] / norm[good, None]
     offsets = -np.einsum("ij,ij->i", normals, p1[good])

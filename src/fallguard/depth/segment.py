@@ -257,7 +257,8 @@ def concave_creases(
             if best is None:
                 best = r
             else:
-                np.copyto(best, r, where=np.isnan(best))
+                # OpenCV's masked copy: numpy's is several times slower on scattered masks.
+                cv2.copyTo(r, np.isnan(best).view(np.uint8), best)
         np.fmax(ratio, best, out=ratio)
     crease = np.zeros(wf.size, dtype=bool)
     crease[lo_i:hi_i] = ratio > 1.0

@@ -1,4 +1,5 @@
 # fallguard: two commands for a fresh machine (`make demo`, `make test`).
+# The dev environment includes the bench extra (Open3D) so the baseline is tested too.
 PYTHON ?= python3
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
@@ -9,7 +10,7 @@ STAMP  := $(VENV)/.installed
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[dev]'
+	$(PY) -m pip install --quiet -e '.[dev,bench]'
 	touch $(STAMP)
 
 install: $(STAMP)
@@ -26,7 +27,6 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff format --check src tests tools
 
 bench: $(STAMP)
-	$(PY) -m pip install --quiet -e '.[dev,bench]'
 	$(VENV)/bin/fallguard bench all
 
 clean:

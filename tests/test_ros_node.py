@@ -217,7 +217,15 @@ class Robot:
         )
         return msg
 
-    def publish(self, frame, *, color_encoding="bgr8", depth_encoding="16UC1", corrupt=None):
+    def publish(
+        self,
+        frame,
+        *,
+        color_encoding="bgr8",
+        depth_encoding="16UC1",
+        corrupt=None,
+        tf_lead_s=0.05,
+    ):
         """Publish TF for the frame's pose, then its images; returns the stamp (s)."""
         from sensor_msgs.msg import CameraInfo
 
@@ -245,7 +253,7 @@ class Robot:
             f["distortion_model"],
         )
         info.D, info.K, info.R, info.P = (list(f[k]) for k in ("D", "K", "R", "P"))
-        time.sleep(0.05)  # TF first, as a robot's TF runs ahead of its camera
+        time.sleep(tf_lead_s)  # TF first, as a robot's TF runs ahead of its camera
         self.pub_info.publish(info)
         self.pub_color.publish(color)
         self.pub_depth.publish(depth)
@@ -421,9 +429,10 @@ def test_node_keeps_up_by_dropping_old_frames(node, sim_frames):
     with rec.lock:
         n_before = len(rec.hazards)
     stamps = []
-    for i in range(12):  # 12 frames at ~15 Hz: faster than the pipeline runs
-        stamps.append(robot.publish(sim_frames[i % len(sim_frames)]))
-        time.sleep(0.02)
+    # A burst far faster than any pipeline runs (the pipeline alone takes ~40 ms a frame):
+    # the node must drop frames rather than queue them.
+    for i in range(24):
+        stamps.append(robot.publish(sim_frames[i % len(sim_frames)], tf_lead_s=0.005))
     last = rec.wait_for_frame(stamps[-1])
     assert last is not None, "the newest frame must be processed"
     time.sleep(1.0)

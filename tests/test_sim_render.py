@@ -221,3 +221,21 @@ def test_cli_output_read_back_agrees_with_its_ground_truth_within_1cm(tmp_path):
         assert inst.bbox_px == (xs.min(), ys.min(), xs.max() + 1, ys.max() + 1)
         mean = pts[mask].astype(np.float64).mean(axis=0)
         assert np.linalg.norm(mean - inst.visible_centroid_camera_m) < 0.01, inst.name
+
+
+def test_bench_sim_reports_both_noise_settings(capsys):
+    import json
+
+    from fallguard.cli import main
+
+    assert main(["bench", "sim", "--sim-frames", "1", "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["benchmark"] == "sim"
+    rows = {r["what"]: r for r in rep["results"]}
+    assert set(rows) == {
+        "render paper scene 640x480, noise on",
+        "render paper scene 640x480, noise off",
+    }
+    for row in rows.values():
+        assert row["n"] == 1 and 0 < row["min_ms"] <= row["median_ms"] <= row["max_ms"]
+        assert row["target_ms"] == 250.0 and isinstance(row["meets_target"], bool)

@@ -219,7 +219,7 @@ def detect_obstacles(
     keep[0] = False
     remap = np.zeros(n_labels + 1, dtype=np.uint16 if n_labels < 65535 else np.int32)
     remap[keep] = np.arange(1, int(keep.sum()) + 1)
-    labels_crop = remap[labels_crop]
+    labels_crop = remap.take(labels_crop)
     # Full-resolution labels of the crop: nearest upsampling, then only pixels that are
     # themselves above the floor margin (and below the highest obstacle).
     R0, R1 = r0 * s, min(depth.shape[0], r1 * s)

@@ -351,7 +351,7 @@ def grow_regions(
     remap = np.zeros(n, dtype=np.int32)
     n = int(keep.sum())
     remap[keep] = np.arange(1, n + 1, dtype=np.int32)
-    labels = remap[labels]
+    labels = remap.take(labels)  # take: twice as fast as fancy indexing here
     todo = candidate & (labels == 0)
     if n and todo.any():
         # Nearest seed pixel of every pixel: OpenCV numbers the seeds (zeros of the
@@ -360,16 +360,18 @@ def grow_regions(
         dist, nearest = cv2.distanceTransformWithLabels(
             (~seeds).view(np.uint8), cv2.DIST_L2, 5, labelType=cv2.DIST_LABEL_PIXEL
         )
+        join_px = config.smooth_window_px + config.crease_step_px
+        todo &= dist <= np.float32(join_px)
+        idx = np.flatnonzero(todo)  # flat positions: gathers on contiguous rows
         seed_pos = np.flatnonzero(seeds)
-        rr, cc = np.nonzero(todo)
-        src = seed_pos[nearest[rr, cc] - 1]
-        zn = depth_m.ravel()[src]
-        d = dist[rr, cc]
+        src = seed_pos[nearest.ravel()[idx] - 1]
+        z = np.ascontiguousarray(depth_m).ravel()
+        zn = z[src]
+        d = dist.ravel()[idx]
         step = np.float32(np.tan(np.radians(config.max_incidence_deg)) / fx_px)
         with np.errstate(invalid="ignore"):
             thr = (zn * step + np.float32(config.jump_k_sigma) * config.sigma_z_m(zn)) * d
-            ok = (d <= config.smooth_window_px + config.crease_step_px) & (
-                np.abs(depth_m[rr, cc] - zn) <= thr
-            )
-        labels[rr[ok], cc[ok]] = labels.ravel()[src[ok]]
+            ok = np.abs(z[idx] - zn) <= thr
+        flat = labels.ravel()
+        flat[idx[ok]] = flat[src[ok]]
     return labels, n

@@ -248,14 +248,15 @@ def fit_floor_organized(
     thr = (config.floor_inlier_k_sigma * config.sigma_z_m(z) + config.floor_inlier_min_m).astype(
         np.float32
     )
-    # All hypotheses against all samples in one (K, 4) x (4, N) product, by OpenCV's own
-    # gemm (no BLAS threads), inliers counted by cv2.reduce on the uint8 view of the mask.
+    # All hypotheses against all samples in one (K, 4) x (4, N) product by einsum's own
+    # loops (no BLAS; cv2.gemm measured 0.08-1.5 ms per frame here, erratic under load,
+    # einsum a steady 0.12 ms). Inliers are counted by cv2.reduce on the mask's uint8 view.
     planes = np.empty((len(normals), 4), dtype=np.float32)
     planes[:, :3] = normals
     planes[:, 3] = offsets
     homog = np.ones((4, len(z)), dtype=np.float32)
     homog[:3] = pts.T
-    resid = cv2.gemm(planes, homog, 1.0, None, 0.0)
+    resid = np.einsum("kc,cn->kn", planes, homog)
     np.abs(resid, out=resid)
     inliers = np.less_equal(resid, thr[None, :])
     scores = cv2.reduce(inliers.view(np.uint8), 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S).ravel()

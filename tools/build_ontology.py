@@ -22,25 +22,11 @@ import json
 from collections import deque
 from pathlib import Path
 
+from fallguard.hazards.types import CATEGORIES
+
 REPO = Path(__file__).resolve().parents[1]
 DATA = REPO / "src" / "fallguard" / "data"
 
-CATEGORIES = (
-    "animal",
-    "person",
-    "furniture",
-    "footwear",
-    "clothing/textile",
-    "cable/electronics",
-    "book/paper",
-    "toy",
-    "bag/container",
-    "bottle/cup",
-    "plant",
-    "food",
-    "vehicle",
-    "other",
-)
 
 # (category, synset offset, lemma for the reader). Order breaks ties of equal distance.
 ROOTS: tuple[tuple[str, str, str], ...] = (

@@ -12,22 +12,10 @@ import re
 from functools import lru_cache
 from importlib import resources
 
-CATEGORIES: tuple[str, ...] = (
-    "animal",
-    "person",
-    "furniture",
-    "footwear",
-    "clothing/textile",
-    "cable/electronics",
-    "book/paper",
-    "toy",
-    "bag/container",
-    "bottle/cup",
-    "plant",
-    "food",
-    "vehicle",
-    "other",
-)
+from fallguard.hazards.types import CATEGORIES
+
+__all__ = ["CATEGORIES", "OTHER", "category_of"]
+
 OTHER = "other"
 _WNID = re.compile(r"^n\d{8}$")
 

@@ -20,25 +20,10 @@ import numpy as np
 
 from fallguard.frame import CameraIntrinsics
 from fallguard.geometry import head_camera_pose
+from fallguard.hazards.types import CATEGORIES
 from fallguard.sim import raycast
 from fallguard.sim.textures import Photo, Solid, Texture
 
-CATEGORIES = (
-    "animal",
-    "person",
-    "furniture",
-    "footwear",
-    "clothing/textile",
-    "cable/electronics",
-    "book/paper",
-    "toy",
-    "bag/container",
-    "bottle/cup",
-    "plant",
-    "food",
-    "vehicle",
-    "other",
-)
 KINDS = ("floor", "wall", "furniture", "object")
 
 #: An intersector: (origin (3,) or (N, 3), dirs (N, 3)) -> t (N,), inf on a miss.

@@ -20,12 +20,17 @@ def time_ms(fn: Callable[[], object], repeats: int, warmup: int) -> dict[str, fl
         t0 = time.perf_counter()
         fn()
         samples.append((time.perf_counter() - t0) * 1e3)
-    a = np.asarray(samples)
+    return summarize_ms(samples)
+
+
+def summarize_ms(samples_ms: list[float]) -> dict[str, float]:
+    """Median, min and max of timing samples in milliseconds, and their count."""
+    a = np.asarray(samples_ms, dtype=np.float64)
     return {
         "median_ms": float(np.median(a)),
         "min_ms": float(a.min()),
         "max_ms": float(a.max()),
-        "n": len(samples),
+        "n": len(a),
     }
 
 

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from fallguard.bench._timing import measurement, report, time_ms
+from fallguard.bench._timing import measurement, report, summarize_ms, time_ms
 
 DESCRIPTION = "ROS bag reading, TF lookups and hazard-map updates, ms per frame"
 #: Reading a frame must cost far less than processing it: 10 % of a 30 Hz frame period.
@@ -45,14 +45,7 @@ def _read_ms(path: Path) -> tuple[dict[str, float], float, int]:
         samples.append((now - t) * 1e3)
         t = now
         n += 1
-    a = np.asarray(samples)
-    timing = {
-        "median_ms": float(np.median(a)),
-        "min_ms": float(a.min()),
-        "max_ms": float(a.max()),
-        "n": len(a),
-    }
-    return timing, open_ms, n
+    return summarize_ms(samples), open_ms, n
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:

@@ -190,3 +190,21 @@ def test_bad_rule_files(tmp_path: Path, text: str, problem: str) -> None:
 def test_missing_rule_file() -> None:
     with pytest.raises(InputError, match="rules file not found"):
         RulesConfig.from_file("/nonexistent/rules.toml")
+
+
+def test_object_beyond_the_reliable_range_is_ruled_out_with_the_reason() -> None:
+    far = _obj("unknown object", "other", sources=("depth",))
+    far.position_camera_m = np.array([1.0, 0.5, 4.3])  # 4.44 m from the camera
+    sev, reason, rule = judge(far, CFG, NOMAP)
+    assert sev is Severity.NONE and rule == "range"
+    assert reason == "4.44 m from the camera (> 4.0): beyond the depth sensor's reliable range"
+    near = _obj("unknown object", "other", sources=("depth",))
+    near.position_camera_m = np.array([0.0, 0.5, 3.9])
+    assert judge(near, CFG, NOMAP)[0] is Severity.HIGH
+    # A person lying far away is still a fall: the person rule comes first.
+    lying = _obj("person", "person", bottom=0.0, top=0.4, size=(1.6, 0.5, 0.4))
+    lying.position_camera_m = np.array([0.0, 0.5, 5.0])
+    assert judge(lying, CFG, NOMAP)[0] is Severity.CRITICAL
+    # The range is configurable.
+    wide = RulesConfig.from_dict({"range": {"max_reliable_distance_m": 5.0}}, "t.toml")
+    assert judge(far, wide, NOMAP)[0] is Severity.HIGH

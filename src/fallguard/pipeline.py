@@ -64,7 +64,7 @@ class PipelineConfig:
         Also classify depth objects that a detector box already explains. Off by
         default: the fusion keeps the detector's label for them unless the classifier is
         very sure (see fallguard.fusion.fuse), and skipping them keeps the frame time.
-        Depth objects that the height or map rules rule out are never classified.
+        Depth objects that the range, height or map rules rule out are never classified.
     classify_while_detecting : bool
         With ``parallel_paths``: classify the depth objects (nearest first, up to the
         limit, matched or not) while the detector still runs, instead of after it. Off by
@@ -390,7 +390,7 @@ class Pipeline:
                 named[i].note = "depth piece matched a detector box, not classified"
                 continue
             sev, reason, rule = judge(prov, self.rules, ctx)
-            if sev is Severity.NONE and rule in ("height", "map"):
+            if sev is Severity.NONE and rule in ("range", "height", "map"):
                 named[i].note = f"not classified: {reason}"
                 continue
             to_name.append(i)

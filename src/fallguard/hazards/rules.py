@@ -24,13 +24,14 @@ from fallguard.hazards.ontology import CATEGORIES
 from fallguard.hazards.semantic_map import SemanticMap
 from fallguard.hazards.types import Hazard, Severity
 
-_SECTIONS = ("height", "map", "person", "severity")
+_SECTIONS = ("range", "height", "map", "person", "severity")
 
 
 @dataclass(frozen=True)
 class RulesConfig:
     """The hazard rules' parameters (see ``rules.toml`` for their meaning)."""
 
+    max_reliable_distance_m: float = 4.0
     max_bottom_height_m: float = 0.15
     fixed_part_min_occupied_fraction: float = 0.5
     map_tolerance_m: float = 0.1
@@ -150,6 +151,13 @@ def _footprint(obj: FusedObject, cfg: RulesConfig) -> tuple[float, float]:
     return side, side
 
 
+def _distance_m(obj: FusedObject) -> float:
+    """Distance of the object's position from the camera (m); NaN when unknown."""
+    if obj.position_camera_m is None:
+        return float("nan")
+    return float(np.linalg.norm(np.asarray(obj.position_camera_m, dtype=np.float64)))
+
+
 def _is_lying(obj: FusedObject, cfg: RulesConfig, ctx: RuleContext) -> tuple[bool, str]:
     """Whether a person lies on the floor, from geometry, and the evidence."""
     x0, y0, x1, y1 = obj.bbox_px
@@ -174,6 +182,15 @@ def judge(obj: FusedObject, cfg: RulesConfig, ctx: RuleContext) -> tuple[Severit
         if lying:
             return cfg.person_lying, f"person lying on the floor ({why}): a fall", "person"
         return Severity.NONE, f"person not lying ({why}): not a trip hazard", "person"
+
+    distance = _distance_m(obj)
+    if math.isfinite(distance) and distance > cfg.max_reliable_distance_m:
+        return (
+            Severity.NONE,
+            f"{_fmt(distance)} m from the camera (> {cfg.max_reliable_distance_m}): beyond the "
+            "depth sensor's reliable range",
+            "range",
+        )
 
     bottom = obj.bottom_height_m
     if math.isfinite(bottom) and bottom > cfg.max_bottom_height_m:

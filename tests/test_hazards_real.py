@@ -1,0 +1,66 @@
+"""Hazard verdicts on real RGB-D frames (../shared/data): what a user sees on a real home.
+
+TUM fr1 office: two desks with things on them, an office chair (purple, left) and a
+yellow chair (right) on a grey floor; no pose. pcl_floor: a laptop and a cardboard box
+on a carpet, a chair's castor at the image edge.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fallguard.frame import CameraIntrinsics
+from fallguard.hazards.types import Hazard
+from fallguard.io.images import read_color, read_depth_png
+from fallguard.io.sources import open_source
+from fallguard.pipeline import DetectionResult, Pipeline, make_frame
+
+TUM_INTRINSICS = CameraIntrinsics(525.0, 525.0, 319.5, 239.5, 640, 480)
+TUM_DEPTH_SCALE_M = 0.0002  # fr1 depth PNG: 5000 units per metre
+
+
+@pytest.fixture(scope="module")
+def pipeline() -> Pipeline:
+    return Pipeline()
+
+
+@pytest.fixture(scope="module")
+def tum(shared_data: Path, pipeline: Pipeline) -> DetectionResult:
+    d = shared_data / "tum"
+    frame, _ = make_frame(
+        read_color(d / "TUM_color.png"),
+        read_depth_png(d / "TUM_depth.png", TUM_DEPTH_SCALE_M),
+        TUM_INTRINSICS,
+        frame_id="TUM",
+    )
+    return pipeline.process(frame)
+
+
+@pytest.fixture(scope="module")
+def pcl(shared_data: Path, pipeline: Pipeline) -> list[DetectionResult]:
+    source = open_source(str(shared_data / "pcl_floor"))
+    return [pipeline.process(f) for f in source.iter_frames(skip_bad=True)]
+
+
+def _distance(h: Hazard) -> float:
+    return float(np.linalg.norm(h.position_camera)) if h.position_camera else float("nan")
+
+
+def test_tum_nothing_beyond_the_reliable_range_is_a_hazard(tum: DetectionResult) -> None:
+    assert all(_distance(h) <= 4.0 for h in tum.hazards), [
+        (h.label, _distance(h)) for h in tum.hazards
+    ]
+    far = [h for h in tum.ruled_out if h.extra["rule"] == "range"]
+    # The far wall's foot at the left and right image edges (4.3 and 4.6 m).
+    assert len(far) >= 2
+    assert all("beyond the depth sensor's reliable range" in h.reason for h in far)
+    assert all(_distance(h) > 4.0 for h in far)
+
+
+def test_pcl_floor_nothing_beyond_the_reliable_range(pcl: list[DetectionResult]) -> None:
+    assert len(pcl) == 3
+    for result in pcl:
+        assert all(_distance(h) <= 4.0 for h in result.hazards)

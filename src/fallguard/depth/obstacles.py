@@ -193,7 +193,13 @@ def detect_obstacles(
     # cannot change their segmentation. The box's margin covers what decides a pixel's
     # edges (the stencils' reach) around every pixel that may join an object (within the
     # join distance of a seed).
-    _, _, stats, _ = cv2.connectedComponentsWithStats(cand.view(np.uint8), connectivity=8)
+    # 16-bit labels are twice as fast; a grid holds at most ceil(h/2) * ceil(w/2) separate
+    # 8-connected clusters.
+    most = -(-cand.shape[0] // 2) * -(-cand.shape[1] // 2)
+    ltype = cv2.CV_16U if most < 65535 else cv2.CV_32S
+    _, _, stats, _ = cv2.connectedComponentsWithStats(
+        cand.view(np.uint8), connectivity=8, ltype=ltype
+    )
     big = stats[1:][stats[1:, cv2.CC_STAT_AREA] >= min_grid_points]
     if len(big) == 0:
         return floor, []

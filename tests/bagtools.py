@@ -17,12 +17,12 @@ from scipy.spatial.transform import Rotation
 from fallguard.frame import CameraIntrinsics
 from fallguard.geometry import pixel_grid
 from fallguard.io.ros_image import (
-    camera_info_fields,
     depth_to_compressed,
     depth_to_image,
     rgb_to_compressed,
     rgb_to_image,
 )
+from fallguard.io.rosbag_writer import RosMessages, typestore_for
 from fallguard.io.tf_tree import transform_matrix
 
 CAMERA = CameraIntrinsics(80.0, 80.0, 39.5, 29.5, 80, 60)
@@ -99,82 +99,15 @@ def color_image(i: int, camera: CameraIntrinsics = CAMERA) -> np.ndarray:
     return rgb.astype(np.uint8)
 
 
-def _stamp(typestore, t_s: float):
-    ns = round(t_s * 1e9)
-    return typestore.types["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9)
-
-
-def _header(typestore, t_s: float, frame_id: str):
-    Header = typestore.types["std_msgs/msg/Header"]
-    if "seq" in Header.__dataclass_fields__:
-        return Header(seq=0, stamp=_stamp(typestore, t_s), frame_id=frame_id)
-    return Header(stamp=_stamp(typestore, t_s), frame_id=frame_id)
-
-
-def _image(typestore, t_s, frame_id, fields):
-    return typestore.types["sensor_msgs/msg/Image"](
-        header=_header(typestore, t_s, frame_id),
-        height=fields.height,
-        width=fields.width,
-        encoding=fields.encoding,
-        is_bigendian=fields.is_bigendian,
-        step=fields.step,
-        data=fields.data,
-    )
-
-
-def _camera_info(typestore, t_s, frame_id, ros1: bool):
-    f = camera_info_fields(CAMERA)
-    roi = typestore.types["sensor_msgs/msg/RegionOfInterest"](
-        x_offset=0, y_offset=0, height=0, width=0, do_rectify=False
-    )
-    names = {k: (k if ros1 else k.lower()) for k in ("D", "K", "R", "P")}
-    return typestore.types["sensor_msgs/msg/CameraInfo"](
-        header=_header(typestore, t_s, frame_id),
-        height=f["height"],
-        width=f["width"],
-        distortion_model=f["distortion_model"],
-        **{names[k]: f[k] for k in ("D", "K", "R", "P")},
-        binning_x=0,
-        binning_y=0,
-        roi=roi,
-    )
-
-
-def _tf_message(typestore, items):
-    """items: (t_s, parent, child, T 4x4)."""
-    ts = typestore.types
-    transforms = []
-    for t_s, parent, child, T in items:
-        q = Rotation.from_matrix(T[:3, :3]).as_quat()
-        transforms.append(
-            ts["geometry_msgs/msg/TransformStamped"](
-                header=_header(typestore, t_s, parent),
-                child_frame_id=child,
-                transform=ts["geometry_msgs/msg/Transform"](
-                    translation=ts["geometry_msgs/msg/Vector3"](x=T[0, 3], y=T[1, 3], z=T[2, 3]),
-                    rotation=ts["geometry_msgs/msg/Quaternion"](x=q[0], y=q[1], z=q[2], w=q[3]),
-                ),
-            )
-        )
-    return ts["tf2_msgs/msg/TFMessage"](transforms=transforms)
-
-
 def write_bag(path: Path, spec: BagSpec, fmt: str = "ros1") -> Path:
     """Write a bag: ``fmt`` is ``ros1`` (.bag), ``ros2-sqlite3`` or ``ros2-mcap`` (folders)."""
     from rosbags.rosbag1 import Writer as Writer1
     from rosbags.rosbag2 import StoragePlugin
     from rosbags.rosbag2 import Writer as Writer2
-    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
     ros1 = fmt == "ros1"
-    typestore = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
-    if "tf2_msgs/msg/TFMessage" not in typestore.types:
-        typestore.register(
-            get_types_from_msg(
-                "geometry_msgs/TransformStamped[] transforms", "tf2_msgs/msg/TFMessage"
-            )
-        )
+    typestore = typestore_for(ros1)
+    m = RosMessages(typestore, ros1)
     if ros1:
         writer = Writer1(path)
         serialize = typestore.serialize_ros1
@@ -192,8 +125,7 @@ def write_bag(path: Path, spec: BagSpec, fmt: str = "ros1") -> Path:
     put(
         start,
         "/tf_static",
-        _tf_message(
-            typestore,
+        m.tf(
             [
                 (start, "base_footprint", "head_link", T_BASE_HEAD),
                 (start, "head_link", spec.camera_frame, T_HEAD_OPTICAL),
@@ -205,8 +137,7 @@ def write_bag(path: Path, spec: BagSpec, fmt: str = "ros1") -> Path:
         put(
             t_s,
             "/tf",
-            _tf_message(
-                typestore,
+            m.tf(
                 [
                     (t_s, "map", "odom", T_map_odom(t_s)),
                     (t_s, "odom", "base_footprint", T_odom_base(t_s)),
@@ -226,32 +157,28 @@ def write_bag(path: Path, spec: BagSpec, fmt: str = "ros1") -> Path:
             put(
                 t_s,
                 spec.color_topic,
-                _image(typestore, t_s, spec.camera_frame, fields),
+                m.image(t_s, spec.camera_frame, fields),
                 "sensor_msgs/msg/Image",
             )
             put(
                 td,
                 spec.depth_topic,
-                _image(typestore, td, spec.camera_frame, dfields),
+                m.image(td, spec.camera_frame, dfields),
                 "sensor_msgs/msg/Image",
             )
         if spec.compressed_color:
             fmt, data = rgb_to_compressed(color_image(i), spec.compressed_color)
-            msg = Compressed(
-                header=_header(typestore, t_s, spec.camera_frame), format=fmt, data=data
-            )
+            msg = Compressed(header=m.header(t_s, spec.camera_frame), format=fmt, data=data)
             put(t_s, spec.color_topic + "/compressed", msg, "sensor_msgs/msg/CompressedImage")
         if spec.compressed_depth:
             fmt, data = depth_to_compressed(depth_m, spec.depth_encoding)
-            msg = Compressed(
-                header=_header(typestore, td, spec.camera_frame), format=fmt, data=data
-            )
+            msg = Compressed(header=m.header(td, spec.camera_frame), format=fmt, data=data)
             put(td, spec.depth_topic + "/compressedDepth", msg, "sensor_msgs/msg/CompressedImage")
         if spec.with_info:
             put(
                 t_s,
                 spec.info_topic,
-                _camera_info(typestore, t_s, spec.camera_frame, ros1),
+                m.camera_info(t_s, spec.camera_frame, CAMERA),
                 "sensor_msgs/msg/CameraInfo",
             )
         for topic, enc in spec.extra_image_topics.items():
@@ -260,7 +187,7 @@ def write_bag(path: Path, spec: BagSpec, fmt: str = "ros1") -> Path:
                 if enc in ("rgb8", "bgr8")
                 else depth_to_image(floor_depth_m(T_world_camera(t_s)), enc)
             )
-            put(t_s, topic, _image(typestore, t_s, spec.camera_frame, f), "sensor_msgs/msg/Image")
+            put(t_s, topic, m.image(t_s, spec.camera_frame, f), "sensor_msgs/msg/Image")
     messages.sort(key=lambda m: m[0])
     with writer:
         conns = {}

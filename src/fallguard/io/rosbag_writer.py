@@ -18,7 +18,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from fallguard.errors import InputError
-from fallguard.frame import Frame
+from fallguard.frame import CameraIntrinsics, Frame
 from fallguard.io.ros_image import camera_info_fields, depth_to_image, rgb_to_image
 
 DEFAULT_TOPICS = {
@@ -30,7 +30,8 @@ DEFAULT_TOPICS = {
 TF_SAMPLE_OFFSET_S = 0.01
 
 
-def _typestore(ros1: bool) -> Any:
+def typestore_for(ros1: bool) -> Any:
+    """The rosbags typestore of ROS 1 Noetic or ROS 2 Humble, with ``tf2_msgs/TFMessage``."""
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
     store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
@@ -43,8 +44,8 @@ def _typestore(ros1: bool) -> Any:
     return store
 
 
-class _Messages:
-    """Builds rosbags message objects for one typestore."""
+class RosMessages:
+    """Builds rosbags message objects (header, Image, CameraInfo, TF) for one typestore."""
 
     def __init__(self, store: Any, ros1: bool) -> None:
         self.t = store.types
@@ -68,8 +69,8 @@ class _Messages:
             data=f.data,
         )
 
-    def camera_info(self, t_s: float, frame_id: str, frame: Frame) -> Any:
-        f = camera_info_fields(frame.intrinsics)
+    def camera_info(self, t_s: float, frame_id: str, intrinsics: CameraIntrinsics) -> Any:
+        f = camera_info_fields(intrinsics)
         roi = self.t["sensor_msgs/msg/RegionOfInterest"](
             x_offset=0, y_offset=0, height=0, width=0, do_rectify=False
         )
@@ -144,8 +145,8 @@ def write_frames_bag(
     if fmt not in ("ros1", "ros2-sqlite3", "ros2-mcap"):
         raise InputError(path, f"unknown bag format {fmt!r} (ros1, ros2-sqlite3, ros2-mcap)")
     ros1 = fmt == "ros1"
-    store = _typestore(ros1)
-    m = _Messages(store, ros1)
+    store = typestore_for(ros1)
+    m = RosMessages(store, ros1)
     topics = {**DEFAULT_TOPICS, **(topics or {})}
     T_mo = np.eye(4) if T_map_odom is None else np.asarray(T_map_odom, float)
     T_om = np.linalg.inv(T_mo)
@@ -174,7 +175,7 @@ def write_frames_bag(
         put(
             t_s,
             topics["info"],
-            m.camera_info(t_s, camera_frame, frame),
+            m.camera_info(t_s, camera_frame, frame.intrinsics),
             "sensor_msgs/msg/CameraInfo",
         )
         if frame.depth_m is not None:

@@ -66,8 +66,7 @@ def floor_margin_m(depth_m: np.ndarray, ray_dot_n: np.ndarray, config: DepthConf
     """
     m = config.sigma_z_m(depth_m) * np.abs(ray_dot_n)
     m *= np.float32(config.floor_margin_k_sigma)
-    np.maximum(m, np.float32(config.floor_margin_min_m), out=m)
-    np.minimum(m, np.float32(config.floor_margin_max_m), out=m)
+    np.clip(m, np.float32(config.floor_margin_min_m), np.float32(config.floor_margin_max_m), out=m)
     return m
 
 
@@ -225,7 +224,7 @@ def fit_floor_organized(
     margin_m : ndarray, shape (h, w), float32, the floor margin of each pixel, or None
     """
     full_width_px = full_width_px or depth_m.shape[1]
-    n_valid = int(valid.sum())
+    n_valid = int(np.count_nonzero(valid))
     if n_valid == 0:
         return FloorPlane.none("no valid depth in the frame"), None, None
     # The sample stride is given in full-resolution pixels; this grid may be reduced.
@@ -298,7 +297,7 @@ def fit_floor_organized(
     rr_in = rr * _REFINE_STEP
     cc_in = cc * _REFINE_STEP
     on_floor = inlier_mask[rr_in, cc_in]
-    zf = z_grid[rr_in[on_floor], cc_in[on_floor]]
+    zf = zd[on_floor]  # the refinement samples' depths
     cos_inc = np.maximum(np.abs(rdn[rr_in[on_floor], cc_in[on_floor]]), np.float32(0.05))
     area = float(
         np.sum(zf * zf / cos_inc)

@@ -64,3 +64,22 @@ def test_pcl_floor_nothing_beyond_the_reliable_range(pcl: list[DetectionResult])
     assert len(pcl) == 3
     for result in pcl:
         assert all(_distance(h) <= 4.0 for h in result.hazards)
+
+
+def _named_by_classifier(result: DetectionResult) -> list[Hazard]:
+    return [h for h in result.hazards + result.ruled_out if "classifier_guess" in h.extra]
+
+
+def test_unsure_classifier_names_are_unknown_objects(
+    tum: DetectionResult, pcl: list[DetectionResult]
+) -> None:
+    for result in [tum, *pcl]:
+        for h in _named_by_classifier(result):
+            p = h.extra["classifier_guess"]["probability"]
+            assert (h.label == "unknown object") == (p < 0.5), (h.label, p)
+    # The chair castor at the right edge of pcl_floor (about x 575-605, y 265-305), a
+    # "safety pin" or "corkscrew" at 0.16-0.2: an unknown thing on the floor, high.
+    for result in pcl:
+        (castor,) = [h for h in result.hazards if h.bbox_px[0] > 560 and 250 < h.bbox_px[1] < 290]
+        assert castor.label == "unknown object" and castor.severity.value == "high"
+        assert castor.extra["classifier_guess"]["probability"] < 0.5

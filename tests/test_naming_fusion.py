@@ -82,7 +82,9 @@ def test_name_depth_objects_one_batch_nearest_first_and_limit() -> None:
         _obj((500, 300, 510, 310), [0.0, 0.5, 4.0], oid=3),  # farthest
     ]
     clf = _RecordingClassifier()
-    named = name_depth_objects(color, objs, clf, NamingConfig(max_objects=2, top_k=2))
+    # (no probability floor here: the double's labels are weak; see the test below)
+    cfg = NamingConfig(max_objects=2, top_k=2, min_category_probability=0.0)
+    named = name_depth_objects(color, objs, clf, cfg)
     assert len(clf.calls) == 1  # one batch
     # nearest first: object 2 (crop 180 x 180), then object 1 (60 x 60)
     assert clf.calls[0] == [(180, 180, 3), (60, 60, 3)]
@@ -250,3 +252,34 @@ def test_small_piece_in_an_image_filling_box_stays_apart() -> None:
     assert [f.sources for f in fused] == [("rgb",), ("depth",)]
     assert fused[1].category == "animal"
     assert len(fuse([table], [cat_piece], FusionConfig(min_area_ratio=0.0))) == 1
+
+
+def test_unsure_classifier_leaves_the_object_unknown_and_keeps_its_guess() -> None:
+    color = np.zeros((480, 640, 3), dtype=np.uint8)
+    objs = [
+        _obj((100, 100, 160, 160), [0.0, 0.5, 1.0], oid=1),  # big crop: tabby 0.30 alone
+        _obj((300, 300, 320, 320), [0.0, 0.5, 2.0], oid=2),  # small: shoe 0.4 + carton 0.2
+    ]
+    cfg = NamingConfig(top_k=2, min_category_probability=0.5)
+    cat_obj, shoe_obj = name_depth_objects(color, objs, _RecordingClassifier(), cfg)
+    assert (cat_obj.label, cat_obj.category) == ("unknown object", "other")
+    assert cat_obj.guess == ("tabby", "animal", pytest.approx(0.30))
+    assert "best guess 'tabby' animal 0.30 (< 0.5)" in cat_obj.note
+    assert [c.label for c in cat_obj.labels] == ["tabby"]  # the top-k stay for the report
+    # footwear 0.40 is also below 0.5: the other category does not take over either
+    assert (shoe_obj.label, shoe_obj.category) == ("unknown object", "other")
+    cfg = NamingConfig(top_k=2, min_category_probability=0.35)
+    cat_obj, shoe_obj = name_depth_objects(color, objs, _RecordingClassifier(), cfg)
+    assert cat_obj.label == "unknown object" and shoe_obj.label == "running shoe"
+    # The fused object says why, and the rules' details keep the guess.
+    (fused,) = fuse([], [cat_obj])
+    assert fused.label == "unknown object" and "classifier unsure" in fused.label_rule
+    from fallguard.hazards.rules import RuleContext, RulesConfig, apply_rules
+
+    (h,), _, _ = apply_rules([fused], RulesConfig.default_file(), RuleContext(has_floor=True))
+    assert h.severity.value == "high" and h.category == "other"
+    assert h.extra["classifier_guess"] == {
+        "label": "tabby",
+        "category": "animal",
+        "probability": pytest.approx(0.30),
+    }

@@ -14,6 +14,12 @@ probability of the winning category. Categories that only hold big things (furni
 people) are not voted for when the object's measured size is below
 ``NamingConfig.min_size_m`` for them: an 8 cm adapter is not a file cabinet, whatever its
 3x crop looks like.
+
+When even the winning category's summed probability is below
+``NamingConfig.min_category_probability``, the classifier does not know the thing (real
+crops of a castor or a cardboard box come out as "safety pin", "limousine" or "laptop"
+with 0.05-0.2): the object is an ``"unknown object"`` of category ``other`` (a thing on
+the floor), and the rejected guess is kept in ``NamedDepthObject.guess``.
 """
 
 from __future__ import annotations
@@ -29,6 +35,11 @@ from fallguard.hazards.ontology import OTHER, category_of
 from fallguard.models.types import Classification
 
 UNNAMED = "unknown object"
+
+#: Smallest physical size (largest extent, metres) of the categories that only hold big
+#: things, measured on the simulated and real frames: no chair, table or sofa is smaller
+#: than 0.3 m, no person's visible part than 0.4 m.
+MIN_SIZE_M: dict[str, float] = {"furniture": 0.3, "person": 0.4}
 
 
 class BatchClassifier(Protocol):
@@ -58,6 +69,17 @@ class NamingConfig:
         A crop side never smaller than this (tiny far objects).
     min_size_m : dict of category to metres
         A category is not chosen for an object whose largest measured extent is smaller.
+        The one table of minimum physical sizes; the rules reuse it (see
+        ``fallguard.hazards.rules``, "not supported by depth").
+    min_category_probability : float
+        Below this summed probability of the best category the object stays unnamed (see
+        the module doc). Measured (``fallguard eval hazards --scenes 20 --paper``, naming
+        sweep over the 83 matched depth-only hazards): 0.5 keeps 12 names, 4 of the right
+        category, against 15 of 83 at 0, and the severity right for 78 (77 at 0); below
+        0.5 a wrong "animal" at 0.46 stays. On the real frames (TUM office, pcl_floor) all
+        names under 0.5 were wrong: castors as "safety pin" / "hair slide" (0.2), a chrome
+        stand as "turnstile" (0.3) or "file" cabinet (0.38), a box as "laptop" (0.34-0.48).
+        An unknown object is judged a thing on the floor (``high``): the cautious side.
     """
 
     crop_scale: float = 3.0
@@ -65,7 +87,8 @@ class NamingConfig:
     top_k: int = 5
     max_objects: int = 5
     min_crop_px: int = 32
-    min_size_m: dict[str, float] = field(default_factory=lambda: {"furniture": 0.3, "person": 0.4})
+    min_size_m: dict[str, float] = field(default_factory=lambda: dict(MIN_SIZE_M))
+    min_category_probability: float = 0.5
 
 
 @dataclass
@@ -85,6 +108,9 @@ class NamedDepthObject:
     crop_px : (x0, y0, x1, y1) or None
         The classified region, exclusive end.
     note : str
+    guess : (label, category, summed probability) or None
+        The classifier's best guess by the category vote, also when it was too unsure to
+        name the object (then ``label`` is ``"unknown object"``).
     """
 
     obj: DepthObject
@@ -94,6 +120,7 @@ class NamedDepthObject:
     score: float = 0.0
     crop_px: tuple[int, int, int, int] | None = None
     note: str = ""
+    guess: tuple[str, str, float] | None = None
 
 
 def crop_region(
@@ -206,7 +233,13 @@ def name_depth_objects(
         named[i].labels = list(labels)
         extent = np.asarray(objects[i].extent_m, dtype=np.float64)
         size = float(np.nanmax(extent)) if np.isfinite(extent).any() else None
-        named[i].label, named[i].category, named[i].score = choose_name(
-            labels, size, config.min_size_m
-        )
+        label, category, score = choose_name(labels, size, config.min_size_m)
+        named[i].guess = (label, category, score)
+        named[i].label, named[i].category, named[i].score = label, category, score
+        if labels and score < config.min_category_probability:
+            named[i].label, named[i].category = UNNAMED, OTHER
+            named[i].note = (
+                f"classifier unsure: best guess '{label}' {category} {score:.2f} "
+                f"(< {config.min_category_probability})"
+            )
     return named

@@ -136,6 +136,7 @@ class FrameHazardScore:
     false: list[str] = field(default_factory=list)
     wrong_severity: list[str] = field(default_factory=list)
     timings_ms: dict[str, float] = field(default_factory=dict)
+    naming: list[dict[str, Any]] = field(default_factory=list)
 
 
 def score_hazards(frame_id: str, result: Any, things: list[TruthThing]) -> FrameHazardScore:
@@ -151,12 +152,28 @@ def score_hazards(frame_id: str, result: Any, things: list[TruthThing]) -> Frame
     used_t: set[int] = set()
     sev_ok = 0
     wrong = []
+    naming: list[dict[str, Any]] = []
     for _ov, i, j in pairs:
         if i in used_h or j in used_t:
             continue
         used_h.add(i)
         used_t.add(j)
         h = result.hazards[i]
+        guess = h.extra.get("classifier_guess")
+        if h.sources == ("depth",) and isinstance(guess, dict):
+            naming.append(
+                {
+                    "truth": things[j].category,
+                    "guess": guess["category"],
+                    "probability": float(guess["probability"]),
+                    "category": h.category,
+                    "named": h.label != "unknown object",
+                    "top_probability": max(
+                        (float(c["probability"]) for c in h.extra.get("classifier_labels", [])),
+                        default=0.0,
+                    ),
+                }
+            )
         if h.severity is things[j].expected:
             sev_ok += 1
         else:
@@ -173,6 +190,7 @@ def score_hazards(frame_id: str, result: Any, things: list[TruthThing]) -> Frame
         false=[f"{h.label} ({h.sources})" for i, h in enumerate(result.hazards) if i not in used_h],
         wrong_severity=wrong,
         timings_ms=dict(result.timings_ms),
+        naming=naming,
     )
 
 
@@ -397,9 +415,46 @@ def evaluate(
         "false_by_label": _count(f.split(" (")[0] for s in scores for f in s.false),
         "wrong_severity": _count(w for s in scores for w in s.wrong_severity),
         "median_total_ms": statistics.median(totals) if totals else float("nan"),
+        "naming": naming_report([n for s in scores for n in s.naming]),
         "localization": _summarize_errors(loc_rows),
         "per_frame": [s.__dict__ for s in scores],
     }
+
+
+NAMING_SWEEP = (0.0, 0.1, 0.15, 0.2, 0.25, 0.3, 0.4, 0.5)
+
+
+def naming_report(samples: list[dict[str, Any]]) -> dict[str, Any]:
+    """Classifier naming of the matched depth-only hazards (the depth objects the
+    classifier named): accuracy of the category among the named ones, share left
+    ``unknown object``, and the same for other thresholds on the best category's summed
+    probability (``NamingConfig.min_category_probability``), from the recorded guesses."""
+    named = [n for n in samples if n["named"]]
+    out: dict[str, Any] = {
+        "n": len(samples),
+        "named": len(named),
+        "named_correct": sum(n["category"] == n["truth"] for n in named),
+        "sweep": {},
+    }
+    for t in NAMING_SWEEP:
+        kept = [n for n in samples if n["probability"] >= t]
+        # Severity is right when an animal stays an animal and nothing else becomes one
+        # (or furniture/person, which the rules would judge differently).
+        sev_ok = sum(
+            _naming_severity(n["guess"] if n["probability"] >= t else "other")
+            == _naming_severity(n["truth"])
+            for n in samples
+        )
+        out["sweep"][f"{t:g}"] = {
+            "named": len(kept),
+            "named_correct": sum(n["guess"] == n["truth"] for n in kept),
+            "severity_correct": sev_ok,
+        }
+    return out
+
+
+def _naming_severity(category: str) -> str:
+    return {"animal": "moderate", "furniture": "moderate", "person": "none"}.get(category, "high")
 
 
 def _count(items) -> dict[str, int]:
@@ -466,8 +521,19 @@ def format_report(rep: dict[str, Any]) -> str:
         f"  missed: {rep['missed_by_name']}",
         f"  false: {rep['false_by_label']}",
         f"  wrong severity: {rep['wrong_severity']}",
-        "localization error (cm, median / p90, n) by method and distance:",
     ]
+    nm = rep.get("naming")
+    if nm and nm["n"]:
+        lines.append(
+            f"  naming (matched depth-only hazards): {nm['n']}, named {nm['named']}, "
+            f"category correct {nm['named_correct']}; by min category probability "
+            "(named/correct/severity correct): "
+            + "  ".join(
+                f"{t}: {v['named']}/{v['named_correct']}/{v['severity_correct']}"
+                for t, v in nm["sweep"].items()
+            )
+        )
+    lines.append("localization error (cm, median / p90, n) by method and distance:")
     bins = [f"{lo:g}-{hi:g} m" for lo, hi in DISTANCE_BINS_M] + ["all"]
     lines.append(f"  {'method':22s}" + "".join(f"{b:>20s}" for b in bins))
     for method, per in rep["localization"].items():

@@ -42,7 +42,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fallguard.depth.naming import NamedDepthObject
+from fallguard.depth.naming import UNNAMED, NamedDepthObject
 from fallguard.hazards.ontology import category_of
 from fallguard.rgb.localize import LocalizedDetection
 
@@ -361,11 +361,12 @@ def fuse(
             )
     for dep in depth_only:
         o = dep.obj
-        rule = (
-            f"classifier top-{len(dep.labels)} vote for {dep.category}"
-            if dep.labels
-            else f"unnamed depth object ({dep.note or 'not classified'})"
-        )
+        if dep.labels and dep.label == UNNAMED:
+            rule = dep.note or "classifier unsure"
+        elif dep.labels:
+            rule = f"classifier top-{len(dep.labels)} vote for {dep.category}"
+        else:
+            rule = f"unnamed depth object ({dep.note or 'not classified'})"
         out.append(
             FusedObject(
                 id=0,

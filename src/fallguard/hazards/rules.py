@@ -293,11 +293,18 @@ def to_hazard(obj: FusedObject, severity: Severity, reason: str, rule: str) -> H
         extra["detector_score"] = float(obj.rgb.detection.score)
     if obj.depth:
         extra["depth_ids"] = [int(d.obj.id) for d in obj.depth]
-        labels = obj.depth[0].labels
+        labels = next((d.labels for d in obj.depth if d.labels), [])
         extra["classifier_labels"] = [
             {"label": c.label, "wordnet_id": c.wordnet_id, "probability": float(c.probability)}
             for c in labels
         ]
+        guess = next((d.guess for d in obj.depth if d.guess is not None), None)
+        if guess is not None:
+            extra["classifier_guess"] = {
+                "label": guess[0],
+                "category": guess[1],
+                "probability": float(guess[2]),
+            }
     return Hazard(
         id=obj.id,
         label=obj.label,

@@ -172,7 +172,7 @@ def detect_obstacles(
         depth, depth, dst=scratch("margin", shape, np.float32), scale=k * config.noise_sigma2_per_m
     )
     margin += np.float32(k * config.noise_sigma0_m)
-    margin *= np.abs(rdn, out=rdn)
+    margin *= np.abs(rdn, out=rdn)  # rdn's buffer now holds |n . ray|, then |h|
     np.clip(
         margin,
         np.float32(config.floor_margin_min_m),
@@ -195,8 +195,8 @@ def detect_obstacles(
     # join distance of a seed).
     # 16-bit labels are twice as fast; a grid holds at most ceil(h/2) * ceil(w/2) separate
     # 8-connected clusters.
-    most = -(-cand.shape[0] // 2) * -(-cand.shape[1] // 2)
-    ltype = cv2.CV_16U if most < 65535 else cv2.CV_32S
+    max_clusters = -(-cand.shape[0] // 2) * -(-cand.shape[1] // 2)
+    ltype = cv2.CV_16U if max_clusters < 65535 else cv2.CV_32S
     _, _, stats, _ = cv2.connectedComponentsWithStats(
         cand.view(np.uint8), connectivity=8, ltype=ltype
     )

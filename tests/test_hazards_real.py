@@ -83,3 +83,17 @@ def test_unsure_classifier_names_are_unknown_objects(
         (castor,) = [h for h in result.hazards if h.bbox_px[0] > 560 and 250 < h.bbox_px[1] < 290]
         assert castor.label == "unknown object" and castor.severity.value == "high"
         assert castor.extra["classifier_guess"]["probability"] < 0.5
+
+
+def test_pcl_floor_false_image_filling_diningtable_is_not_supported_by_depth(
+    pcl: list[DetectionResult],
+) -> None:
+    # The detector takes the carpet for a dining table in the first frame (a box over the
+    # whole image); nothing in it is 0.3 m tall where it segmented the depth.
+    tables = [h for r in pcl for h in r.hazards + r.ruled_out if h.category == "furniture"]
+    assert tables, "the detector no longer reports the false table: revisit this test"
+    for h in tables:
+        assert "rgb" in h.sources
+        assert not h.is_hazard and h.extra["rule"] == "depth_support"
+        assert h.reason.startswith("not supported by depth")
+    assert all(h.category != "furniture" for r in pcl for h in r.hazards)

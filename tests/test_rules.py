@@ -208,3 +208,53 @@ def test_object_beyond_the_reliable_range_is_ruled_out_with_the_reason() -> None
     # The range is configurable.
     wide = RulesConfig.from_dict({"range": {"max_reliable_distance_m": 5.0}}, "t.toml")
     assert judge(far, wide, NOMAP)[0] is Severity.HIGH
+
+
+def _detected(label: str, category: str, segment_top_m: float, fallback: bool = False):
+    from fallguard.models.types import Detection2D
+    from fallguard.rgb.localize import LocalizedDetection
+
+    obj = _obj(label, category, world=None, bottom=0.0, top=segment_top_m, size=(1.0, 0.7, 0.3))
+    obj.rgb = LocalizedDetection(
+        Detection2D(obj.bbox_px, 60, label, 0.5),
+        obj.position_camera_m,
+        None,
+        "floor_ray" if fallback else "double_threshold",
+        0 if fallback else 5000,
+        fallback,
+        bottom_height_m=0.0,
+        top_height_m=float("nan") if fallback else segment_top_m,
+    )
+    if fallback:
+        obj.top_height_m = float("nan")
+    return obj
+
+
+def test_big_category_detection_not_supported_by_depth_is_ruled_out() -> None:
+    # An image-filling "diningtable" on a carpet: the depth in its box is the floor and a
+    # laptop, 0.22 m at most; no table is under 0.3 m.
+    sev, reason, rule = judge(_detected("diningtable", "furniture", 0.22), CFG, NOMAP)
+    assert sev is Severity.NONE and rule == "depth_support"
+    assert reason == (
+        "not supported by depth: 'diningtable' (furniture) is at least 0.30 m tall, but the "
+        "depth in its box reaches 0.22 m above the floor"
+    )
+    # A real chair (seat and back 0.5-0.9 m) is furniture as before.
+    sev, _, rule = judge(_detected("chair", "furniture", 0.85), CFG, NOMAP)
+    assert sev is Severity.MODERATE and rule == "furniture"
+    # Without depth in the box (floor ray) the detection cannot be checked: kept.
+    assert judge(_detected("chair", "furniture", 0.0, fallback=True), CFG, NOMAP)[0] is (
+        Severity.MODERATE
+    )
+    # Small categories are not checked: the 2 cm book seen by the RGB path stays high.
+    assert judge(_detected("book", "book/paper", 0.02), CFG, NOMAP)[0] is Severity.HIGH
+    # A depth-only object named furniture is a real thing: not this rule.
+    dep = _obj("file", "furniture", top=0.2, sources=("depth",))
+    assert judge(dep, CFG, NOMAP)[2] == "furniture"
+    # People: the lying-person rule comes first, unchanged (a lying person is 0.25 m tall).
+    lying = _detected("person", "person", 0.25)
+    lying.bbox_px = (100.0, 300.0, 400.0, 420.0)
+    assert judge(lying, CFG, NOMAP)[0] is Severity.CRITICAL
+    # The minimum sizes are the naming stage's table, passed in the context.
+    ctx = RuleContext(None, has_pose=True, has_floor=True, min_size_m={"furniture": 0.2})
+    assert judge(_detected("diningtable", "furniture", 0.22), CFG, ctx)[0] is Severity.MODERATE

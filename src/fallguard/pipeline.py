@@ -294,6 +294,7 @@ class Pipeline:
             has_pose=frame.T_world_camera is not None,
             has_floor=floor.found,
             image_height_px=frame.shape[0],
+            min_size_m=dict(self.naming.min_size_m),
         )
         named: list[NamedDepthObject] | None = None
         if detector_future is not None and cfg.classify_while_detecting:

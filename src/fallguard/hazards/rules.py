@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from fallguard.depth.naming import MIN_SIZE_M
 from fallguard.errors import InputError
 from fallguard.fusion.fuse import FusedObject
 from fallguard.hazards.ontology import CATEGORIES
@@ -127,12 +128,17 @@ class RuleContext:
         A floor plane was found (heights above the floor are known).
     image_height_px : int
         For "the box is cut by the image edge" tests.
+    min_size_m : dict of category to metres
+        Smallest physical size of the categories that only hold big things (furniture,
+        people): the one table of ``fallguard.depth.naming`` (``NamingConfig.min_size_m``,
+        which the pipeline passes here), used by the depth-support rule.
     """
 
     semantic_map: SemanticMap | None = None
     has_pose: bool = False
     has_floor: bool = False
     image_height_px: int = 0
+    min_size_m: dict[str, float] = field(default_factory=lambda: dict(MIN_SIZE_M))
 
 
 def _fmt(v: float) -> str:
@@ -156,6 +162,17 @@ def _distance_m(obj: FusedObject) -> float:
     if obj.position_camera_m is None:
         return float("nan")
     return float(np.linalg.norm(np.asarray(obj.position_camera_m, dtype=np.float64)))
+
+
+def _depth_top_m(obj: FusedObject) -> float:
+    """Highest point above the floor that depth measured for a detection (m): its depth
+    pieces' tops and the top of its RGB-path depth segment; NaN without either (no depth
+    or no floor: the detection cannot be checked)."""
+    tops = [obj.top_height_m] if obj.depth else []
+    if obj.rgb is not None and not obj.rgb.fallback:
+        tops.append(obj.rgb.top_height_m)
+    tops = [t for t in tops if math.isfinite(t)]
+    return max(tops) if tops else float("nan")
 
 
 def _is_lying(obj: FusedObject, cfg: RulesConfig, ctx: RuleContext) -> tuple[bool, str]:
@@ -191,6 +208,17 @@ def judge(obj: FusedObject, cfg: RulesConfig, ctx: RuleContext) -> tuple[Severit
             "depth sensor's reliable range",
             "range",
         )
+
+    min_size = ctx.min_size_m.get(cat)
+    if min_size is not None and "rgb" in obj.sources:
+        top = _depth_top_m(obj)
+        if math.isfinite(top) and top < min_size:
+            return (
+                Severity.NONE,
+                f"not supported by depth: '{obj.label}' ({cat}) is at least {_fmt(min_size)} m "
+                f"tall, but the depth in its box reaches {_fmt(top)} m above the floor",
+                "depth_support",
+            )
 
     bottom = obj.bottom_height_m
     if math.isfinite(bottom) and bottom > cfg.max_bottom_height_m:

@@ -110,6 +110,13 @@ class DepthConfig:
         reflections, or too thin for depth (a 2 cm book).
     max_object_size_m : float
         Maximum largest extent (bigger segments are furniture or walls).
+
+    Runtime
+    ~~~~~~~
+    keep_heap_pad : bool
+        Ask glibc's malloc, once per process, to keep 16 MiB of freed memory mapped
+        (`fallguard.depth.heap`), which saves 1-3 ms of page faults per frame. It is a
+        process-wide setting: turn it off when the host application manages malloc itself.
     """
 
     noise_sigma0_m: float = 0.0008
@@ -147,6 +154,8 @@ class DepthConfig:
     min_object_size_m: float = 0.03
     min_object_height_m: float = 0.025
     max_object_size_m: float = 2.0
+
+    keep_heap_pad: bool = True
 
     def sigma_z_m(self, z_m):
         """Depth noise (metres) at depth ``z_m`` (scalar or array, metres; float32 stays
@@ -188,7 +197,10 @@ class DepthConfig:
             expected = type(getattr(defaults, f.name))
             if expected is float and isinstance(value, int) and not isinstance(value, bool):
                 value = float(value)
-            if not isinstance(value, expected) or isinstance(value, bool):
+            # bool is an int in Python: accept it only where the field is a bool.
+            if not isinstance(value, expected) or (
+                isinstance(value, bool) and expected is not bool
+            ):
                 raise InputError(
                     path, f"{f.name} must be {expected.__name__}, got {type(value).__name__}"
                 )

@@ -143,7 +143,8 @@ def detect_obstacles(
     config = config or DepthConfig()
     if frame.depth_m is None:
         return FloorPlane.none("the frame has no depth image"), []
-    keep_heap_pad()  # page faults on fresh temporaries cost more than their maths
+    if config.keep_heap_pad:
+        keep_heap_pad()  # page faults on fresh temporaries cost more than their maths
     depth = frame.depth_m
     s = config.grid_stride_px
     if min(depth.shape) < _MIN_GRID_SIDE_PX * s:

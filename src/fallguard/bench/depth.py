@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from fallguard.bench._timing import measurement, report
+from fallguard.bench._timing import measurement, report, summarize_ms
 
 DESCRIPTION = "depth path (floor + objects) vs the Open3D baseline, ms per 640x480 frame"
 TARGET_MS = 20.0
@@ -79,14 +79,7 @@ def _time_each(fn, frames, repeats: int, warmup: int, cpu: list[float] | None = 
 
 
 def _row(what: str, samples: list[float], target_ms: float | None = None) -> dict[str, Any]:
-    a = np.asarray(samples)
-    timing = {
-        "median_ms": float(np.median(a)),
-        "min_ms": float(a.min()),
-        "max_ms": float(a.max()),
-        "n": len(a),
-    }
-    return measurement(what, timing, target_ms)
+    return measurement(what, summarize_ms(samples), target_ms)
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:

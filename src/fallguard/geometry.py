@@ -170,9 +170,7 @@ def head_camera_pose(
     (0 = horizontal, 90 = straight down), with no roll.
     """
     yaw, pitch = np.radians(yaw_deg), np.radians(pitch_deg)
-    forward = np.array(
-        [np.cos(yaw) * np.cos(pitch), np.sin(yaw) * np.cos(pitch), -np.sin(pitch)]
-    )
+    forward = np.array([np.cos(yaw) * np.cos(pitch), np.sin(yaw) * np.cos(pitch), -np.sin(pitch)])
     c = np.array([x_m, y_m, height_m])
     right = np.array([np.sin(yaw), -np.cos(yaw), 0.0])
     down = np.cross(forward, right)
@@ -181,7 +179,9 @@ def head_camera_pose(
     return T
 
 
-def camera_height_and_pitch(normal_camera: np.ndarray, offset_camera_m: float) -> tuple[float, float]:
+def camera_height_and_pitch(
+    normal_camera: np.ndarray, offset_camera_m: float
+) -> tuple[float, float]:
     """Camera height above a floor plane and its pitch below horizontal (degrees).
 
     The plane's normal is taken to point up, towards the camera side of the floor.

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from enum import Enum
+from enum import StrEnum
 
 #: The hazard categories every COCO and ImageNet class maps to (see data/ontology.json).
 CATEGORIES: tuple[str, ...] = (
@@ -24,7 +24,7 @@ CATEGORIES: tuple[str, ...] = (
 )
 
 
-class Severity(str, Enum):
+class Severity(StrEnum):
     """How urgently the robot should act (ordered from least to most)."""
 
     NONE = "none"  # ruled out: not a hazard

@@ -97,3 +97,42 @@ def test_pcl_floor_false_image_filling_diningtable_is_not_supported_by_depth(
         assert not h.is_hazard and h.extra["rule"] == "depth_support"
         assert h.reason.startswith("not supported by depth")
     assert all(h.category != "furniture" for r in pcl for h in r.hazards)
+
+
+def test_tum_office_chairs_are_one_hazard_each_standing_on_the_floor(
+    tum: DetectionResult,
+) -> None:
+    # The purple office chair (left, box from the image's left edge to its bottom) and the
+    # yellow chair (right): the depth path cuts each into its seat, back, armrests, base
+    # star and castors (13 and 6 pieces on this frame); each is one chair, on the floor.
+    chairs = sorted(
+        (h for h in tum.hazards + tum.ruled_out if h.label == "chair"), key=lambda h: h.bbox_px[0]
+    )
+    assert len(chairs) == 2
+    purple, yellow = chairs
+    for h, min_pieces in ((purple, 10), (yellow, 5)):
+        assert h.is_hazard and h.category == "furniture" and h.sources == ("rgb", "depth")
+        assert h.extra["rule"] == "furniture"  # not "on a table"
+        assert h.height_above_floor_m is not None and h.height_above_floor_m < 0.05
+        assert len(h.extra["depth_ids"]) >= min_pieces
+        # no piece of it left over as its own hazard within the chair's extent
+        for other in tum.hazards:
+            if other.sources == ("depth",):
+                gap = np.linalg.norm(np.subtract(other.position_camera, h.position_camera))
+                assert gap > 0.5, (other.label, other.bbox_px, gap)
+    # The things on the desks are on a table, each with the reason.
+    on_desk = [h for h in tum.ruled_out if h.extra["rule"] == "height"]
+    assert {h.label for h in on_desk} >= {"bottle", "book", "cup"}
+    assert len(tum.hazards) <= 6, [(h.label, h.bbox_px) for h in tum.hazards]
+
+
+def test_pcl_floor_laptop_and_box_are_one_high_hazard_each(pcl: list[DetectionResult]) -> None:
+    # The laptop (left, x ~120-380) and the box leaning on it (x ~365-510, y ~170-320):
+    # they touch, but they are two things, each one high hazard, in each of the 3 frames.
+    for result in pcl:
+        laptop = [h for h in result.hazards if 100 < h.bbox_px[0] < 140 and h.bbox_px[2] < 390]
+        box = [h for h in result.hazards if 360 < h.bbox_px[0] < 380 and h.bbox_px[2] < 520]
+        assert len(laptop) == 1 and len(box) == 1, [(h.label, h.bbox_px) for h in result.hazards]
+        assert laptop[0].label == "laptop" and "rgb" in laptop[0].sources
+        assert laptop[0].severity.value == "high" and box[0].severity.value == "high"
+        assert laptop[0].height_above_floor_m < 0.05 and box[0].height_above_floor_m < 0.05

@@ -171,3 +171,39 @@ def test_heights_above_the_floor_from_the_segment() -> None:
 def test_bad_method_is_one_line_input_error() -> None:
     with pytest.raises(InputError, match=r"localization\.method"):
         LocalizeConfig(method="median")  # type: ignore[arg-type]
+
+
+def _floor_depth(camera_height_m: float = 1.0) -> tuple[np.ndarray, FloorPlane]:
+    """A camera looking straight ahead 1 m above a floor: depth of the floor rows below
+    the horizon (NaN above), and the plane n . p + d = 0 with n up (camera -y)."""
+    v = np.arange(480, dtype=np.float64)[:, None] + 0.0 * np.arange(640)[None, :]
+    with np.errstate(divide="ignore"):
+        z = np.where(v > K.cy_px + 1, camera_height_m * K.fy_px / (v - K.cy_px), np.nan)
+    floor = FloorPlane(True, np.array([0.0, -1.0, 0.0]), camera_height_m)
+    return z.astype(np.float32), floor
+
+
+def test_support_height_is_the_depth_at_the_box_bottom_centre() -> None:
+    from fallguard.rgb.localize import support_height
+
+    depth, floor = _floor_depth()
+    cfg = LocalizeConfig()
+    # A chair box whose bottom rows meet the floor between its castors: support ~0 m, even
+    # though the seat (the box's middle, here 0.5 m above the floor) is higher.
+    box = (200.0, 300.0, 400.0, 460.0)
+    seat = depth.copy()
+    seat[300:400, 200:400] = 0.5 * K.fy_px / (np.arange(300, 400)[:, None] - K.cy_px)
+    assert support_height(box, seat, K, floor, cfg) == pytest.approx(0.0, abs=1e-6)
+    # A cup on a 0.7 m table: the box bottom rows are on the table top.
+    table = depth.copy()
+    rows = np.arange(380, 480)[:, None]
+    table[380:480, :] = (1.0 - 0.7) * K.fy_px / (rows - K.cy_px)
+    cup = (300.0, 400.0, 340.0, 450.0)
+    assert support_height(cup, table, K, floor, cfg) == pytest.approx(0.7, abs=1e-6)
+    # No valid depth in the region: unknown.
+    blind = depth.copy()
+    blind[440:460, :] = np.nan
+    assert np.isnan(support_height(box, blind, K, floor, cfg))
+    # localize_detection stores it.
+    loc = localize_detection(Detection2D(box, 56, "chair", 0.8), seat, K, cfg, floor)
+    assert loc.support_height_m == pytest.approx(0.0, abs=1e-6)

@@ -206,12 +206,18 @@ def test_big_object_absorbs_far_pieces_but_a_nearer_detection_wins() -> None:
         "double_threshold",
         5000,
         False,
+        top_height_m=0.9,  # its depth segment (seat and back) reaches 0.9 m
         size_m=np.array([0.6, 1.0, 0.3]),
     )
     wheels = _named(_obj((120, 380, 320, 440), [0.0, 0.45, 2.4], oid=1), [])
-    big = FusionConfig(extent_categories=("furniture",))
-    assert len(fuse([chair], [wheels])) == 2  # by default 0.49 m > 0.35 m: apart
+    big = FusionConfig()  # furniture is an extent category by default
+    assert len(fuse([chair], [wheels], FusionConfig(extent_categories=()))) == 2  # 0.49 > 0.35
     assert len(fuse([chair], [wheels], big)) == 1  # 0.49 m <= 0.6 * 1.0 m
+    # A chair box whose depth reaches only 0.2 m above the floor (a false detection) or
+    # whose heights are unknown (no floor) absorbs nothing by its extent.
+    for top in (0.2, float("nan")):
+        low = LocalizedDetection(**{**chair.__dict__, "top_height_m": top})
+        assert len(fuse([low], [wheels], big)) == 2
     # A cat in front of the chair, inside its box: it joins the cat detection.
     cat = _loc((150, 350, 260, 440), [0.0, 0.45, 1.9])
     cat_piece = _named(_obj((155, 360, 255, 440), [0.0, 0.46, 1.92], oid=2), [])
@@ -283,3 +289,105 @@ def test_unsure_classifier_leaves_the_object_unknown_and_keeps_its_guess() -> No
         "category": "animal",
         "probability": pytest.approx(0.30),
     }
+
+
+def _piece(bbox, centroid, bottom, top, oid, n_points=500, points=None) -> NamedDepthObject:
+    obj = _obj(bbox, centroid, n_points=n_points, bottom=bottom, top=top, oid=oid)
+    obj.bottom_height_m, obj.top_height_m = bottom, top
+    if points is not None:
+        obj.extra["points_camera_m"] = np.asarray(points, dtype=np.float64)
+    return NamedDepthObject(obj)
+
+
+def test_a_chair_cut_into_pieces_is_one_object_standing_on_the_floor() -> None:
+    from fallguard.depth.types import FloorPlane
+
+    # Camera 1 m above the floor looking ahead (floor normal = camera -y, y = 1 on it).
+    floor = FloorPlane(True, np.array([0.0, -1.0, 0.0]), 1.0)
+    chair = LocalizedDetection(
+        Detection2D((100.0, 100.0, 340.0, 470.0), 56, "chair", 0.8),
+        np.array([0.0, 0.3, 2.0]),
+        None,
+        "double_threshold",
+        5000,
+        False,
+        bottom_height_m=0.45,
+        top_height_m=0.9,  # the segment: seat and back
+        size_m=np.array([0.9, 1.4, 0.3]),
+        support_height_m=0.01,  # the box's bottom rows meet the floor
+    )
+    seat = _piece(
+        (130, 200, 310, 300),
+        [0.0, 0.5, 2.0],
+        0.45,
+        0.9,
+        1,
+        8000,
+        [[-0.3, 0.5, 1.8], [0.3, 0.1, 2.2]],
+    )
+    # castors: small pieces (< 10 % of the box) at its bottom, 0.5 m from its centre point
+    castors = [
+        _piece(
+            (x, 430, x + 20, 465),
+            [dx, 0.97, 2.0 + dz],
+            0.0,
+            0.06,
+            2 + k,
+            200,
+            [[dx - 0.02, 0.98, 1.98 + dz], [dx + 0.02, 0.95, 2.02 + dz]],
+        )
+        for k, (x, dx, dz) in enumerate([(120, -0.35, -0.2), (300, 0.35, -0.2), (210, 0.0, 0.3)])
+    ]
+    cat_under = _named(_obj((200, 400, 260, 460), [0.0, 0.9, 2.0], oid=9), [TABBY, TIGER_CAT])
+    fused = fuse([chair], [seat, *castors, cat_under], FusionConfig(), floor)
+    by_label = {f.label: f for f in fused}
+    assert set(by_label) == {"chair", "tabby"}  # the named cat under it stays apart
+    c = by_label["chair"]
+    assert sorted(d.obj.id for d in c.depth) == [1, 2, 3, 4]
+    assert c.bottom_height_m == pytest.approx(0.0) and c.top_height_m == pytest.approx(0.9)
+    # size of the union: x from -0.37 to 0.37, z (along the view) from 1.78 to 2.32
+    assert c.size_m[0] == pytest.approx(0.74, abs=0.01)
+    assert c.size_m[1] == pytest.approx(0.54, abs=0.01)
+    assert c.size_m[2] == pytest.approx(0.9)
+    # Two objects merely near each other are not joined: a laptop detection keeps only
+    # its own piece, the box beside it (touching, outside its extent rule) stays apart.
+    laptop = _loc((100, 100, 300, 300), [0.0, 0.3, 1.0], "laptop", 0.9)
+    lap_piece = _named(_obj((105, 110, 295, 300), [0.0, 0.32, 1.0], oid=1), [])
+    box_piece = _named(_obj((290, 180, 420, 300), [0.3, 0.4, 1.1], oid=2), [])
+    assert len(fuse([laptop], [lap_piece, box_piece], FusionConfig(), floor)) == 2
+
+
+def test_rules_a_chair_seen_by_its_seat_stands_on_the_floor() -> None:
+    from fallguard.hazards.rules import RuleContext, RulesConfig, judge
+
+    cfg, ctx = RulesConfig.default_file(), RuleContext(has_floor=True)
+    chair = LocalizedDetection(
+        Detection2D((100.0, 100.0, 340.0, 470.0), 56, "chair", 0.8),
+        np.array([0.0, 0.3, 2.0]),
+        None,
+        "double_threshold",
+        5000,
+        False,
+        bottom_height_m=0.5,
+        top_height_m=0.9,
+        size_m=np.array([0.9, 1.4, 0.3]),
+    )
+    seat = _piece((130, 200, 310, 300), [0.0, 0.5, 2.0], 0.5, 0.9, 1, 8000)
+
+    def verdict(support_m: float, label: str = "chair") -> tuple[str, str]:
+        det = Detection2D(chair.detection.box_px, 56, label, 0.8)
+        loc = LocalizedDetection(
+            **{**chair.__dict__, "detection": det, "support_height_m": support_m}
+        )
+        (f,) = fuse([loc], [seat])
+        sev, _reason, rule = judge(f, cfg, ctx)
+        return sev.value, rule
+
+    # The box bottom meets the floor: on the floor (furniture, no map: moderate).
+    assert verdict(0.01) == ("moderate", "furniture")
+    # The box bottom is on a table top: a (doll's) chair on a table.
+    assert verdict(0.74) == ("none", "height")
+    # No depth at the box bottom: furniture stands on the floor by definition ...
+    assert verdict(float("nan")) == ("moderate", "furniture")
+    # ... other things go by their depth: a backpack seen 0.5 m up is on a table.
+    assert verdict(float("nan"), "backpack") == ("none", "height")

@@ -84,7 +84,8 @@ class PipelineConfig:
     detector_threads : int or None
         Threads of the detector's forward pass; None: ``threads``.
     footprint_points : int
-        Points per depth object (subsampled) kept as its world footprint for the map rule.
+        Points per depth object (subsampled) kept for the map rule's world footprint and
+        the fusion's size of a union of pieces.
     parallel_paths : bool
         Run the detector in a worker thread while the depth path runs (onnxruntime and
         most numpy work release the GIL, so the two paths overlap on two cores).
@@ -285,8 +286,7 @@ class Pipeline:
                 floor, objects = FloorPlane.none("depth path failed"), []
             if not floor.found:
                 warnings.append(f"no floor plane: {floor.reason}")
-            if frame.T_world_camera is not None:
-                _store_world_footprints(objects, depth_frame, cfg.footprint_points)
+            _store_points(objects, depth_frame, cfg.footprint_points)
         timings["depth_path"] = _ms(t)
 
         ctx = RuleContext(
@@ -331,7 +331,7 @@ class Pipeline:
             timings["classification"] = _ms(t)
 
         t = time.perf_counter()
-        fused = fuse(localized, named, cfg.fusion)
+        fused = fuse(localized, named, cfg.fusion, floor, self.naming.min_size_m)
         hazards, ruled_out, rule_warnings = apply_rules(fused, self.rules, ctx)
         warnings.extend(rule_warnings)
         timings["fusion_rules"] = _ms(t)
@@ -383,7 +383,7 @@ class Pipeline:
             matches = [-1] * len(named)
         else:
             rgb_kept, _ = dedupe_detections(localized, cfg.fusion.duplicate_iou)
-            matches = match_depth_objects(rgb_kept, named, cfg.fusion)
+            matches = match_depth_objects(rgb_kept, named, cfg.fusion, self.naming.min_size_m)
         provisional = fuse([], named, cfg.fusion)  # each depth object on its own
         to_name: list[int] = []
         for i, (m, prov) in enumerate(zip(matches, provisional, strict=True)):
@@ -447,21 +447,27 @@ def make_frame(
     return frame, warnings
 
 
-def _store_world_footprints(objects: list[DepthObject], frame: Frame, n_points: int) -> None:
-    """World (x, y) of up to ``n_points`` mask points per object, in ``obj.extra``."""
+def _store_points(objects: list[DepthObject], frame: Frame, n_points: int) -> None:
+    """Up to ``n_points`` mask points per object in ``obj.extra``: camera-frame (N, 3)
+    ``points_camera_m`` (the size of a union of pieces in fusion) and, with a pose, world
+    (x, y) ``points_world_xy_m`` (the map rule's footprint). Only the object's box of
+    its mask is searched."""
     from fallguard.geometry import backproject_pixels, transform_points
 
-    assert frame.depth_m is not None and frame.T_world_camera is not None
+    assert frame.depth_m is not None
     for obj in objects:
-        ys, xs = np.nonzero(obj.mask)
+        x0, y0, x1, y1 = (int(v) for v in obj.bbox_px)
+        ys, xs = np.nonzero(obj.mask[y0:y1, x0:x1])
         if ys.size == 0:
             continue
         step = max(1, ys.size // max(1, n_points))
-        ys, xs = ys[::step], xs[::step]
+        ys, xs = ys[::step] + y0, xs[::step] + x0
         z = frame.depth_m[ys, xs]
         ok = np.isfinite(z)
         pts = backproject_pixels(xs[ok], ys[ok], z[ok], frame.intrinsics)
-        obj.extra["points_world_xy_m"] = transform_points(frame.T_world_camera, pts)[:, :2]
+        obj.extra["points_camera_m"] = pts
+        if frame.T_world_camera is not None:
+            obj.extra["points_world_xy_m"] = transform_points(frame.T_world_camera, pts)[:, :2]
 
 
 def _ms(t0: float) -> float:

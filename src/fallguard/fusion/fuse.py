@@ -6,16 +6,27 @@ A depth object and an RGB detection are the same object when their pixel boxes
 overlap (intersection over the *smaller* box >= ``min_box_overlap``: the depth box
 misses the part of the object inside the floor margin, and the RGB box holds some
 floor, so plain IoU understates the match) and their 3D positions are within
-``max_distance_m`` (RGB: segmented box-centre position; depth: centroid), or, for the
-``extent_categories`` (none by default; e.g. furniture), of the object's size
-(``extent_distance_factor`` times its larger box side). When the RGB detection has no
-3D position, the box overlap alone decides, with the stricter ``min_box_overlap_no_3d``.
-A depth piece whose box is much smaller than the detection's (below ``min_area_ratio``
-of its area) is not part of it. Each depth object joins its best RGB detection (highest
-overlap, weighted by 3D closeness); one detection may absorb several depth pieces of
-the same object (a cat split at its legs, a chair's seat and wheels). Before matching,
-RGB detections of different classes on the same object (IoU >= ``duplicate_iou``, left
-by per-class NMS) are reduced to the best one.
+``max_distance_m`` (RGB: segmented box-centre position; depth: centroid). When the RGB
+detection has no 3D position, the box overlap alone decides, with the stricter
+``min_box_overlap_no_3d``. A depth piece whose box is much smaller than the detection's
+(below ``min_area_ratio`` of its area) is not part of it. Each depth object joins its
+best RGB detection (highest overlap, weighted by 3D closeness); one detection may absorb
+several depth pieces of the same object (a cat split at its legs). Before matching, RGB
+detections of different classes on the same object (IoU >= ``duplicate_iou``, left by
+per-class NMS) are reduced to the best one.
+
+Big multi-part objects (``extent_categories``: furniture) are cut by the depth path into
+many pieces (a chair's seat, back, column, base star and castors; the depth path must
+keep touching objects apart, so it cannot know they are one). In a second pass, each
+piece left over from the first whose box lies in such a detection's box and whose 3D
+centroid lies within the object's plausible extent (``extent_distance_factor`` times the
+detection's larger box side in metres, about its position) joins it, whatever its size.
+Only a detection whose depth supports its category's minimum size (its depth segment or
+first-pass pieces reach that high above the floor; the naming stage's size table) may
+absorb pieces this way: a false "bench" box on a ball must not swallow the ball, and a
+false image-filling "diningtable" over a carpet must not swallow what lies on it; without
+a floor (heights unknown) there is no second pass. A piece the classifier named as
+another category (a cat under the chair) does not join either.
 
 Label rule (the better-supported label)
 ---------------------------------------
@@ -31,9 +42,18 @@ classes (its probabilities are not comparable to a detector score).
 - A depth piece that was not classified leaves the detector's label.
 The rule applied is written to ``label_rule`` so every verdict can be explained.
 
-Geometry of a merged object: the depth centroid (measured from the object's own points)
-is its position, the depth extent its size and the depth bottom its height above the
-floor; the RGB box (the whole visible object) is its box. Both positions are kept.
+Geometry of a merged object: the depth centroid of its pieces (measured from their own
+points) is its position; its bottom and top are the lowest and highest of its pieces
+(and of the RGB box's bottom-centre support, see below); its size is that of the union
+of its pieces (their points' rectangle on the floor, when the pipeline stored the points
+and the floor is known; else the largest piece's); the RGB box (the whole visible
+object) is its box. Both positions are kept.
+
+Support: the depth in the RGB box's bottom-centre region (``support_height_m`` of the
+localization) is where the object stands. An object whose box bottom meets the floor
+there stands on the floor even when its depth segment or pieces are higher up (a chair
+seen by its seat): the fused bottom is the lowest of the pieces, the segment and the
+support.
 """
 
 from __future__ import annotations
@@ -42,8 +62,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fallguard.depth.naming import UNNAMED, NamedDepthObject
-from fallguard.hazards.ontology import category_of
+from fallguard.depth.naming import MIN_SIZE_M, UNNAMED, NamedDepthObject
+from fallguard.depth.types import FloorPlane
+from fallguard.hazards.ontology import OTHER, category_of
 from fallguard.rgb.localize import LocalizedDetection
 
 
@@ -61,15 +82,16 @@ class FusionConfig:
         The depth piece's box must be at least this fraction of the detection's box: a
         cat inside a wrong image-filling "diningtable" box stays a cat.
     max_distance_m : float
-        Largest 3D distance between the two positions of one object ...
+        Largest 3D distance between the two positions of one object.
     extent_distance_factor : float
-        ... or, for the ``extent_categories`` (furniture), this fraction of its larger box
-        side in metres.
+        Second pass (see the module doc): a leftover piece joins a detection of the
+        ``extent_categories`` when its centroid is within this fraction of the
+        detection's larger box side (metres) of the detection's position.
     extent_categories : tuple of str
-        Ontology categories of big multi-part objects, e.g. ("furniture",). Empty by
-        default: on 20 simulated clutter scenes it let wrongly detected furniture swallow
-        2 of 158 objects (recall 0.829 -> 0.816), while on the real TUM office frame it
-        merges chair wheels and bases into their chairs instead of reporting them.
+        Ontology categories of big multi-part objects. Furniture: on the real TUM office
+        frame the two chairs' seats, backs, base stars and castors (up to 13 pieces) join
+        their chairs; on 20 simulated clutter scenes no object is swallowed (recall
+        unchanged), since a false furniture box without depth support absorbs nothing.
     duplicate_iou : float
         RGB boxes overlapping by this IoU are the same object (different classes).
     classifier_override_probability : float
@@ -82,7 +104,7 @@ class FusionConfig:
     min_area_ratio: float = 0.1
     max_distance_m: float = 0.35
     extent_distance_factor: float = 0.6
-    extent_categories: tuple[str, ...] = ()
+    extent_categories: tuple[str, ...] = ("furniture",)
     duplicate_iou: float = 0.7
     classifier_override_probability: float = 0.6
 
@@ -104,6 +126,9 @@ class FusedObject:
     rgb_position_camera_m, depth_position_camera_m : ndarray (3,) or None
     bottom_height_m, top_height_m : float (NaN unknown)
         Above the floor.
+    support_height_m : float
+        Height above the floor of the depth at the RGB box's bottom centre (NaN: unknown,
+        or no RGB box).
     size_m : ndarray (3,) or None
     rgb : LocalizedDetection or None
     depth : list of NamedDepthObject
@@ -125,6 +150,7 @@ class FusedObject:
     bottom_height_m: float = float("nan")
     top_height_m: float = float("nan")
     size_m: np.ndarray | None = None
+    support_height_m: float = float("nan")
     rgb: LocalizedDetection | None = None
     depth: list[NamedDepthObject] = field(default_factory=list)
     duplicates: list[LocalizedDetection] = field(default_factory=list)
@@ -194,37 +220,60 @@ def dedupe_detections(
     return kept, dropped
 
 
-def _allowed_distance_m(rgb: LocalizedDetection, cfg: FusionConfig) -> float:
-    """3D distance within which a depth piece can belong to this detection: the fixed
-    ``max_distance_m``, or for big multi-part objects (furniture: a chair's wheels are far
-    from the point at its box centre) ``extent_distance_factor`` times its larger box side
-    in metres. Other classes keep the fixed distance, so that a wrong image-filling box
-    (an "aeroplane" over the whole floor) cannot swallow the objects inside it."""
-    allowed = cfg.max_distance_m
-    if rgb.size_m is not None and category_of(rgb.detection.class_name) in cfg.extent_categories:
-        side = np.asarray(rgb.size_m[:2], dtype=np.float64)
-        if np.isfinite(side).any():
-            allowed = max(allowed, cfg.extent_distance_factor * float(np.nanmax(side)))
-    return allowed
+def _extent_distance_m(rgb: LocalizedDetection, cfg: FusionConfig) -> float:
+    """The plausible extent of a big multi-part object about its position (m):
+    ``extent_distance_factor`` times its larger box side in metres (a chair's castors are
+    far from the point at its box centre); NaN when its size is unknown."""
+    if rgb.size_m is None:
+        return float("nan")
+    side = np.asarray(rgb.size_m[:2], dtype=np.float64)
+    if not np.isfinite(side).any():
+        return float("nan")
+    return max(cfg.max_distance_m, cfg.extent_distance_factor * float(np.nanmax(side)))
 
 
-def _same_object(rgb: LocalizedDetection, dep: NamedDepthObject, cfg: FusionConfig) -> float:
+def _same_object(
+    rgb: LocalizedDetection, dep: NamedDepthObject, cfg: FusionConfig, extent: bool = False
+) -> float:
     """Match score (> 0) when the two are the same object by the matching rule, else -1.
 
     The score is the box overlap weighted by 3D closeness, so a piece inside two boxes
-    (a cat in front of a chair) joins the detection it is nearest to in 3D.
+    (a cat in front of a chair) joins the detection it is nearest to in 3D. ``extent``:
+    the second pass's rule for big multi-part objects (any piece size, the object's
+    plausible extent instead of ``max_distance_m``).
     """
     dep_box = tuple(float(v) for v in dep.obj.bbox_px)
     overlap = box_overlap_min(rgb.detection.box_px, dep_box)
-    if _area(dep_box) < cfg.min_area_ratio * _area(rgb.detection.box_px):
+    if not extent and _area(dep_box) < cfg.min_area_ratio * _area(rgb.detection.box_px):
         return -1.0  # a small piece in a big box is another object (or the box is wrong)
     if rgb.position_camera_m is None:
+        if extent:
+            return -1.0  # no position: no extent to test
         return overlap if overlap >= cfg.min_box_overlap_no_3d else -1.0
     dist = float(np.linalg.norm(rgb.position_camera_m - dep.obj.centroid_camera_m))
-    allowed = _allowed_distance_m(rgb, cfg)
+    allowed = _extent_distance_m(rgb, cfg) if extent else cfg.max_distance_m
     if overlap >= cfg.min_box_overlap and dist <= allowed:
         return overlap * (1.0 - 0.5 * dist / allowed)
     return -1.0
+
+
+def _supports_extent(
+    rgb: LocalizedDetection,
+    first_pass: list[NamedDepthObject],
+    cfg: FusionConfig,
+    min_size_m: dict[str, float],
+) -> bool:
+    """Whether a detection may absorb leftover pieces by its extent: its category is one
+    of ``extent_categories`` and its depth (segment top, first-pass pieces' tops) reaches
+    the category's minimum size above the floor (unknown heights: no)."""
+    cat = category_of(rgb.detection.class_name)
+    if cat not in cfg.extent_categories:
+        return False
+    tops = [float(p.obj.top_height_m) for p in first_pass]
+    if not rgb.fallback:
+        tops.append(float(rgb.top_height_m))
+    tops = [t for t in tops if np.isfinite(t)]
+    return bool(tops) and max(tops) >= min_size_m.get(cat, 0.0)
 
 
 def _label(rgb: LocalizedDetection, parts: list[NamedDepthObject], cfg: FusionConfig):
@@ -261,26 +310,90 @@ def _label(rgb: LocalizedDetection, parts: list[NamedDepthObject], cfg: FusionCo
     )
 
 
+def _lowest(bottoms_m: list[float], support_m: float) -> float:
+    """The lowest finite of the bottoms and the box's bottom-centre support (NaN if none)."""
+    vals = [float(v) for v in [*bottoms_m, support_m] if np.isfinite(v)]
+    return min(vals) if vals else float("nan")
+
+
 def _nanq(v: float | None) -> float:
     return float("nan") if v is None else float(v)
 
 
 def match_depth_objects(
-    rgb_kept: list[LocalizedDetection], named: list[NamedDepthObject], cfg: FusionConfig
+    rgb_kept: list[LocalizedDetection],
+    named: list[NamedDepthObject],
+    cfg: FusionConfig,
+    min_size_m: dict[str, float] | None = None,
 ) -> list[int]:
-    """Index into ``rgb_kept`` of the detection each depth object belongs to, or -1."""
+    """Index into ``rgb_kept`` of the detection each depth object belongs to, or -1.
+
+    Two passes (module doc): the same-object rule, then the extent rule of big
+    multi-part objects for the pieces left over. ``min_size_m``: the naming stage's
+    table of minimum sizes (default ``fallguard.depth.naming.MIN_SIZE_M``).
+    """
+    sizes = MIN_SIZE_M if min_size_m is None else min_size_m
     out = []
     for dep in named:
         scores = [_same_object(r, dep, cfg) for r in rgb_kept]
         best = int(np.argmax(scores)) if scores else -1
         out.append(best if best >= 0 and scores[best] >= 0 else -1)
+    big = [
+        i
+        for i, r in enumerate(rgb_kept)
+        if _supports_extent(r, [d for d, m in zip(named, out, strict=True) if m == i], cfg, sizes)
+    ]
+    if not big:
+        return out
+    for k, dep in enumerate(named):
+        if out[k] >= 0:
+            continue
+        # A piece the classifier named as something else (a cat under a chair) stays apart.
+        scores = [
+            _same_object(rgb_kept[i], dep, cfg, extent=True)
+            if dep.category in (OTHER, category_of(rgb_kept[i].detection.class_name))
+            else -1.0
+            for i in big
+        ]
+        j = int(np.argmax(scores))
+        if scores[j] >= 0:
+            out[k] = big[j]
     return out
+
+
+def _union_size_m(parts: list[NamedDepthObject], floor: FloorPlane | None) -> np.ndarray:
+    """(length, width, height) of the union of depth pieces (m).
+
+    Length and width: the smallest rectangle holding the pieces' points (stored by the
+    pipeline in ``extra["points_camera_m"]``) on the floor plane; height: highest top
+    minus lowest bottom. Without points or floor: the largest piece's extent.
+    """
+    main = max(parts, key=lambda p: p.obj.n_points)
+    size = np.asarray(main.obj.extent_m, dtype=np.float64).copy()
+    if len(parts) == 1:
+        return size
+    size[2] = max(p.obj.top_height_m for p in parts) - min(p.obj.bottom_height_m for p in parts)
+    pts = [p.obj.extra.get("points_camera_m") for p in parts]
+    if floor is None or not floor.found or any(p is None or len(p) == 0 for p in pts):
+        return size
+    import cv2
+
+    from fallguard.depth.obstacles import floor_basis  # the depth path's own floor axes
+
+    e1, e2 = floor_basis(np.asarray(floor.normal_camera, dtype=np.float64))
+    xyz = np.concatenate([np.asarray(p, dtype=np.float64) for p in pts], axis=0)
+    xy = np.stack([xyz @ e1, xyz @ e2], axis=1).astype(np.float32)
+    (_, _), (a, b), _ = cv2.minAreaRect(xy)
+    size[0], size[1] = max(a, b), min(a, b)
+    return size
 
 
 def fuse(
     localized: list[LocalizedDetection],
     named: list[NamedDepthObject],
     config: FusionConfig | None = None,
+    floor: FloorPlane | None = None,
+    min_size_m: dict[str, float] | None = None,
 ) -> list[FusedObject]:
     """Merge the two paths' results into one list of physical objects.
 
@@ -289,6 +402,10 @@ def fuse(
     localized : RGB detections placed in 3D
     named : depth objects with their classifier labels
     config : FusionConfig
+    floor : FloorPlane or None
+        For the size of a union of pieces (None: the largest piece's size).
+    min_size_m : dict of category to metres, or None
+        The naming stage's minimum sizes (default ``MIN_SIZE_M``), for the extent pass.
 
     Returns
     -------
@@ -299,7 +416,8 @@ def fuse(
     rgb_kept, dropped = dedupe_detections(localized, cfg.duplicate_iou)
     assigned: dict[int, list[NamedDepthObject]] = {i: [] for i in range(len(rgb_kept))}
     depth_only: list[NamedDepthObject] = []
-    for dep, best in zip(named, match_depth_objects(rgb_kept, named, cfg), strict=True):
+    matches = match_depth_objects(rgb_kept, named, cfg, min_size_m)
+    for dep, best in zip(named, matches, strict=True):
         if best >= 0:
             assigned[best].append(dep)
         else:
@@ -333,9 +451,12 @@ def fuse(
                     position_world_m=world,
                     rgb_position_camera_m=rgb.position_camera_m,
                     depth_position_camera_m=main.obj.centroid_camera_m,
-                    bottom_height_m=min(p.obj.bottom_height_m for p in parts),
+                    bottom_height_m=_lowest(
+                        [p.obj.bottom_height_m for p in parts], rgb.support_height_m
+                    ),
                     top_height_m=max(p.obj.top_height_m for p in parts),
-                    size_m=np.asarray(main.obj.extent_m, dtype=np.float64),
+                    size_m=_union_size_m(parts, floor),
+                    support_height_m=float(rgb.support_height_m),
                     rgb=rgb,
                     depth=parts,
                 )
@@ -353,9 +474,10 @@ def fuse(
                     position_camera_m=rgb.position_camera_m,
                     position_world_m=rgb.position_world_m,
                     rgb_position_camera_m=rgb.position_camera_m,
-                    bottom_height_m=_nanq(rgb.bottom_height_m),
+                    bottom_height_m=_lowest([_nanq(rgb.bottom_height_m)], rgb.support_height_m),
                     top_height_m=_nanq(rgb.top_height_m),
                     size_m=rgb.size_m,
+                    support_height_m=float(rgb.support_height_m),
                     rgb=rgb,
                 )
             )

@@ -221,7 +221,10 @@ def judge(obj: FusedObject, cfg: RulesConfig, ctx: RuleContext) -> tuple[Severit
             )
 
     bottom = obj.bottom_height_m
-    if math.isfinite(bottom) and bottom > cfg.max_bottom_height_m:
+    # Furniture stands on the floor unless the depth at its box's bottom says otherwise:
+    # its pieces alone (a chair's seat) do not put it on a table.
+    floor_by_definition = cat == "furniture" and not math.isfinite(obj.support_height_m)
+    if not floor_by_definition and math.isfinite(bottom) and bottom > cfg.max_bottom_height_m:
         return (
             Severity.NONE,
             f"bottom {_fmt(bottom)} m above the floor (> {cfg.max_bottom_height_m}): "
@@ -312,6 +315,9 @@ def to_hazard(obj: FusedObject, severity: Severity, reason: str, rule: str) -> H
         "rule": rule,
         "label_rule": obj.label_rule,
         "top_height_m": obj.top_height_m if math.isfinite(obj.top_height_m) else None,
+        "support_height_m": float(obj.support_height_m)
+        if math.isfinite(obj.support_height_m)
+        else None,
         "position_camera_rgb": vec(obj.rgb_position_camera_m),
         "position_camera_depth": vec(obj.depth_position_camera_m),
     }

@@ -80,6 +80,12 @@ class LocalizeConfig:
     height_quantile : float
         Quantile of the segmented points' heights above the floor taken as the object's
         bottom (``q``) and top (``1 - q``), robust to a few stray pixels.
+    support_rows_fraction, support_cols_fraction : float
+        The box's bottom-centre region, where an object touches what it stands on: its
+        last ``support_rows_fraction`` of rows and central ``support_cols_fraction`` of
+        columns. The median height above the floor of the depth there is the detection's
+        ``support_height_m`` (about 0 for a chair, whose depth segment may be its seat
+        only; the table top for a cup).
     """
 
     method: Method = "double_threshold"
@@ -94,6 +100,8 @@ class LocalizeConfig:
     fallback_camera_height_m: float | None = None
     fallback_camera_pitch_deg: float | None = None
     height_quantile: float = 0.05
+    support_rows_fraction: float = 0.1
+    support_cols_fraction: float = 0.5
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -129,6 +137,9 @@ class LocalizedDetection:
         Lowest and highest segmented point above the floor (NaN without floor or depth).
     size_m : ndarray, shape (3,) or None
         Width and height of the box at distance Z, and the depth spread of the segment.
+    support_height_m : float
+        Median height above the floor of the depth in the box's bottom-centre region (see
+        ``LocalizeConfig.support_rows_fraction``); NaN without depth there or a floor.
     """
 
     detection: Detection2D
@@ -142,6 +153,7 @@ class LocalizedDetection:
     top_height_m: float = float("nan")
     size_m: np.ndarray | None = None
     extra: dict[str, object] = field(default_factory=dict)
+    support_height_m: float = float("nan")
 
 
 # --- the three depth segmentations (1-D, pure) ------------------------------------------
@@ -276,6 +288,33 @@ def _box_window(
     return ix0, iy0, max(ix0, ix1), max(iy0, iy1)
 
 
+def support_height(
+    box_px: tuple[float, float, float, float],
+    depth_m: np.ndarray,
+    intrinsics: CameraIntrinsics,
+    floor: FloorPlane,
+    config: LocalizeConfig,
+) -> float:
+    """Median height above the floor (m) of the depth in the box's bottom-centre region.
+
+    ``depth_m`` (H, W) float metres, NaN invalid. NaN when the region holds fewer than
+    ``config.min_points`` valid depths.
+    """
+    x0, y0, x1, y1 = box_px
+    h, w = depth_m.shape
+    cx, half = 0.5 * (x0 + x1), 0.5 * config.support_cols_fraction * (x1 - x0)
+    rx0 = int(np.clip(np.floor(cx - half), 0, w))
+    rx1 = int(np.clip(np.ceil(cx + half), rx0, w))
+    ry1 = int(np.clip(np.ceil(y1), 0, h))
+    ry0 = int(np.clip(np.floor(y1 - config.support_rows_fraction * (y1 - y0)), 0, ry1))
+    region = depth_m[ry0:ry1, rx0:rx1]
+    ys, xs = np.nonzero(np.isfinite(region))
+    if ys.size < config.min_points:
+        return float("nan")
+    pts = backproject_pixels(xs + rx0, ys + ry0, region[ys, xs].astype(np.float64), intrinsics)
+    return float(np.median(floor.height_above_m(pts)))
+
+
 def localize_detection(
     detection: Detection2D,
     depth_m: np.ndarray | None,
@@ -342,6 +381,10 @@ def localize_detection(
             ]
         )
         p_world = transform_points(T_world_camera, p_cam) if T_world_camera is not None else None
+        support = float("nan")
+        if floor_ok:
+            assert floor is not None and depth_m is not None
+            support = support_height(detection.box_px, depth_m, intrinsics, floor, config)
         return LocalizedDetection(
             detection=detection,
             position_camera_m=p_cam,
@@ -354,6 +397,7 @@ def localize_detection(
             top_height_m=top,
             size_m=size,
             extra={"n_segment_points": int(selected.sum())},
+            support_height_m=support,
         )
 
     plane = fallback_floor_camera(floor, T_world_camera, config)

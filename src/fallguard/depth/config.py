@@ -111,6 +111,15 @@ class DepthConfig:
     max_object_size_m : float
         Maximum largest extent (bigger segments are furniture or walls).
 
+    Object measurement
+    ~~~~~~~~~~~~~~~~~~
+    object_sample_points : int
+        An object's height percentiles, centroid, footprint and mean colour are measured
+        on every k-th of its pixels in raster order (evenly spread), with k = its pixel
+        count // this (so this to twice this many points); its mask and point count keep
+        all of them. At 1000 the 2nd and 98th percentiles rest on 20+ points each and
+        heights and centroid move by about a millimetre against using every pixel.
+
     Runtime
     ~~~~~~~
     keep_heap_pad : bool
@@ -154,6 +163,8 @@ class DepthConfig:
     min_object_size_m: float = 0.03
     min_object_height_m: float = 0.025
     max_object_size_m: float = 2.0
+
+    object_sample_points: int = 1000
 
     keep_heap_pad: bool = True
 

@@ -27,7 +27,6 @@ _BOTTOM_PERCENTILE = 2.0
 # The minimum-height test uses a percentile that depth noise barely moves: the 98th of a
 # 2 cm book's top, at 3-4 mm noise, reads 2.7 cm; its 75th reads 2.2 cm.
 _HEIGHT_TEST_PERCENTILE = 75.0
-_HULL_MAX_POINTS = 1000
 _PERCENTILES = (_BOTTOM_PERCENTILE, _HEIGHT_TEST_PERCENTILE, _TOP_PERCENTILE)
 # Smallest segmentation grid side (pixels) that can hold a floor and an object.
 _MIN_GRID_SIDE_PX = 8
@@ -53,44 +52,45 @@ def _measure(
     rays_x: np.ndarray,
     rays_y: np.ndarray,
     crop: np.ndarray,
+    n_points: int,
     ys: slice,
     xs: slice,
     obj_id: int,
     e1: np.ndarray,
     e2: np.ndarray,
+    max_sample_points: int,
 ) -> DepthObject:
     """Measure one object given its mask ``crop`` inside the pixel box (ys, xs).
 
     ``heights_m`` (H, W) are heights above the floor; ``rays_x`` (W,), ``rays_y`` (H,)
-    are ``(u - cx) / fx`` and ``(v - cy) / fy``.
+    are ``(u - cx) / fx`` and ``(v - cy) / fy``; ``n_points`` is the mask's pixel count.
+    Heights, centroid, footprint and colour come from every k-th of the object's pixels
+    in raster order, ``k = n_points // max_sample_points`` (between ``max_sample_points``
+    and twice that many points): an even spread over the object that gives the same
+    statistics within millimetres at a fraction of the cost of all of them.
     """
-    z_box = frame.depth_m[ys, xs]
-    h = heights_m[ys, xs][crop]
-    n_points = len(h)
+    step = max(1, n_points // max_sample_points)
+    flat = np.flatnonzero(crop)
+    if step > 1:
+        flat = flat[::step]
+    # Flat indices into the full image: every gather below is one take on a 1-D array.
+    width = frame.depth_m.shape[1]
+    rr, cc = np.divmod(flat, crop.shape[1])
+    rr += ys.start
+    cc += xs.start
+    idx = rr * width + cc
+    h = heights_m.ravel().take(idx)
+    n_sample = len(h)
     # Nearest-rank percentiles by one partial sort.
-    ranks = [min(n_points - 1, int(n_points * q / 100.0)) for q in _PERCENTILES]
+    ranks = [min(n_sample - 1, int(n_sample * q / 100.0)) for q in _PERCENTILES]
     bottom, robust_top, top = (float(q) for q in np.partition(h, ranks)[ranks])
-    # Centroid from the object's depth summed per column and per row: x = z (u - cx) / fx,
-    # so sum(x) = sum over columns of rays_x * (column sum of z); likewise y.
-    z_obj = np.multiply(z_box, crop)
-    cv2.patchNaNs(z_obj, 0.0)  # NaN * 0 outside the object
-    col_sum = cv2.reduce(z_obj, 0, cv2.REDUCE_SUM, dtype=cv2.CV_64F).ravel()
-    row_sum = cv2.reduce(z_obj, 1, cv2.REDUCE_SUM, dtype=cv2.CV_64F).ravel()
-    centroid = np.array(
-        [
-            float((rays_x[xs] * col_sum).sum()),
-            float((rays_y[ys] * row_sum).sum()),
-            float(col_sum.sum()),
-        ]
-    ) / float(n_points)
-    # Footprint: the points projected on the floor's two in-plane axes. A few thousand
-    # points give the same hull within millimetres, at a fraction of the cost.
-    step = max(1, n_points // _HULL_MAX_POINTS)
-    rr, cc = np.divmod(np.flatnonzero(crop)[::step], crop.shape[1])
-    zs_ = z_box[rr, cc]
-    xs_ = zs_ * rays_x[xs][cc]
-    ys_ = zs_ * rays_y[ys][rr]
-    xy = np.empty((len(zs_), 2), dtype=np.float32)
+    zs_ = frame.depth_m.ravel().take(idx)
+    xs_ = zs_ * rays_x.take(cc)
+    ys_ = zs_ * rays_y.take(rr)
+    # float32 sums are pairwise (exact to ~1e-6 here), several times cheaper than float64.
+    centroid = np.array([float(c.sum()) for c in (xs_, ys_, zs_)]) / n_sample
+    # Footprint: the points projected on the floor's two in-plane axes.
+    xy = np.empty((n_sample, 2), dtype=np.float32)
     xy[:, 0] = xs_ * np.float32(e1[0]) + ys_ * np.float32(e1[1]) + zs_ * np.float32(e1[2])
     xy[:, 1] = xs_ * np.float32(e2[0]) + ys_ * np.float32(e2[1]) + zs_ * np.float32(e2[2])
     hull = cv2.convexHull(xy)  # the rectangle and the area need only the hull
@@ -104,6 +104,8 @@ def _measure(
     )
     mask = np.zeros(frame.depth_m.shape, dtype=bool)
     mask[ys, xs] = crop
+    # OpenCV's mean of an (n, 1, 3) image: numpy's axis-0 mean of (n, 3) uint8 is ~10x slower.
+    mean_color = cv2.mean(frame.color.reshape(-1, 3).take(idx, axis=0).reshape(-1, 1, 3))
     return DepthObject(
         mask=mask,
         bbox_px=(int(xs.start), int(ys.start), int(xs.stop), int(ys.stop)),
@@ -114,9 +116,7 @@ def _measure(
         bottom_height_m=bottom,
         footprint_area_m2=area,
         n_points=n_points,
-        mean_color=np.round(cv2.mean(frame.color[ys, xs], crop.view(np.uint8))[:3]).astype(
-            np.uint8
-        ),
+        mean_color=np.round(mean_color[:3]).astype(np.uint8),
         id=obj_id,
         extra={"robust_top_height_m": robust_top},
     )
@@ -268,11 +268,25 @@ def detect_obstacles(
             continue
         cols_in = np.flatnonzero(crop.any(axis=0))
         crop = crop[rows_in[0] : rows_in[-1] + 1, cols_in[0] : cols_in[-1] + 1]
-        if int(np.count_nonzero(crop)) < config.min_object_points:
+        n_points = int(np.count_nonzero(crop))
+        if n_points < config.min_object_points:
             continue
         ys = slice(R0 + gy.start + int(rows_in[0]), R0 + gy.start + int(rows_in[-1]) + 1)
         xs = slice(C0 + gx.start + int(cols_in[0]), C0 + gx.start + int(cols_in[-1]) + 1)
-        obj = _measure(frame, h_full, rays_x, rays_y, crop, ys, xs, k_obj, e1, e2)
+        obj = _measure(
+            frame,
+            h_full,
+            rays_x,
+            rays_y,
+            crop,
+            n_points,
+            ys,
+            xs,
+            k_obj,
+            e1,
+            e2,
+            config.object_sample_points,
+        )
         size = max(float(obj.extent_m.max()), 0.0)
         if (
             obj.extra["robust_top_height_m"] < config.min_object_height_m

@@ -232,29 +232,58 @@ def _extent_distance_m(rgb: LocalizedDetection, cfg: FusionConfig) -> float:
     return max(cfg.max_distance_m, cfg.extent_distance_factor * float(np.nanmax(side)))
 
 
-def _same_object(
-    rgb: LocalizedDetection, dep: NamedDepthObject, cfg: FusionConfig, extent: bool = False
-) -> float:
-    """Match score (> 0) when the two are the same object by the matching rule, else -1.
+def _match_scores(
+    rgb_kept: list[LocalizedDetection],
+    named: list[NamedDepthObject],
+    cfg: FusionConfig,
+    extent: bool = False,
+) -> np.ndarray:
+    """Match scores (D, P) of every detection with every depth piece: > 0 when the two
+    are the same object by the matching rule, else -1.
 
     The score is the box overlap weighted by 3D closeness, so a piece inside two boxes
     (a cat in front of a chair) joins the detection it is nearest to in 3D. ``extent``:
     the second pass's rule for big multi-part objects (any piece size, the object's
-    plausible extent instead of ``max_distance_m``).
+    plausible extent instead of ``max_distance_m``). All pairs at once (a real office
+    frame has ~35 pieces and ~12 boxes).
     """
-    dep_box = tuple(float(v) for v in dep.obj.bbox_px)
-    overlap = box_overlap_min(rgb.detection.box_px, dep_box)
-    if not extent and _area(dep_box) < cfg.min_area_ratio * _area(rgb.detection.box_px):
-        return -1.0  # a small piece in a big box is another object (or the box is wrong)
-    if rgb.position_camera_m is None:
-        if extent:
-            return -1.0  # no position: no extent to test
-        return overlap if overlap >= cfg.min_box_overlap_no_3d else -1.0
-    dist = float(np.linalg.norm(rgb.position_camera_m - dep.obj.centroid_camera_m))
-    allowed = _extent_distance_m(rgb, cfg) if extent else cfg.max_distance_m
-    if overlap >= cfg.min_box_overlap and dist <= allowed:
-        return overlap * (1.0 - 0.5 * dist / allowed)
-    return -1.0
+    n_det, n_dep = len(rgb_kept), len(named)
+    if n_det == 0 or n_dep == 0:
+        return np.full((n_det, n_dep), -1.0)
+    det = np.array([r.detection.box_px for r in rgb_kept], dtype=np.float64)[:, None, :]
+    dep = np.array([d.obj.bbox_px for d in named], dtype=np.float64)[None, :, :]
+    w = np.minimum(det[..., 2], dep[..., 2]) - np.maximum(det[..., 0], dep[..., 0])
+    h = np.minimum(det[..., 3], dep[..., 3]) - np.maximum(det[..., 1], dep[..., 1])
+    inter = np.maximum(w, 0.0) * np.maximum(h, 0.0)
+
+    def area(b: np.ndarray) -> np.ndarray:
+        return np.maximum(b[..., 2] - b[..., 0], 0.0) * np.maximum(b[..., 3] - b[..., 1], 0.0)
+
+    a_det, a_dep = area(det), area(dep)
+    small = np.minimum(a_det, a_dep)
+    overlap = np.divide(inter, small, out=np.zeros_like(inter), where=small > 0)
+    has_pos = np.array([r.position_camera_m is not None for r in rgb_kept])
+    pos = np.array(
+        [r.position_camera_m if r.position_camera_m is not None else np.zeros(3) for r in rgb_kept],
+        dtype=np.float64,
+    )
+    cen = np.array([d.obj.centroid_camera_m for d in named], dtype=np.float64)
+    dist = np.sqrt(((pos[:, None, :] - cen[None, :, :]) ** 2).sum(-1))
+    if extent:
+        allowed = np.array([_extent_distance_m(r, cfg) for r in rgb_kept])[:, None]
+    else:
+        allowed = np.full((n_det, 1), cfg.max_distance_m)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ok = (overlap >= cfg.min_box_overlap) & (dist <= allowed)
+        scores = np.where(ok, overlap * (1.0 - 0.5 * dist / allowed), -1.0)
+    if extent:
+        scores[~has_pos] = -1.0  # no position: no extent to test
+    else:
+        no_3d = np.where(overlap >= cfg.min_box_overlap_no_3d, overlap, -1.0)
+        scores[~has_pos] = no_3d[~has_pos]
+        # a small piece in a big box is another object (or the box is wrong)
+        scores[a_dep < cfg.min_area_ratio * a_det] = -1.0
+    return scores
 
 
 def _supports_extent(
@@ -333,31 +362,31 @@ def match_depth_objects(
     table of minimum sizes (default ``fallguard.depth.naming.MIN_SIZE_M``).
     """
     sizes = MIN_SIZE_M if min_size_m is None else min_size_m
-    out = []
-    for dep in named:
-        scores = [_same_object(r, dep, cfg) for r in rgb_kept]
-        best = int(np.argmax(scores)) if scores else -1
-        out.append(best if best >= 0 and scores[best] >= 0 else -1)
+    out = [-1] * len(named)
+    if not rgb_kept or not named:
+        return out
+    scores = _match_scores(rgb_kept, named, cfg)
+    best = np.argmax(scores, axis=0)
+    for k in range(len(named)):
+        if scores[best[k], k] >= 0:
+            out[k] = int(best[k])
     big = [
         i
         for i, r in enumerate(rgb_kept)
         if _supports_extent(r, [d for d, m in zip(named, out, strict=True) if m == i], cfg, sizes)
     ]
-    if not big:
+    left = [k for k in range(len(named)) if out[k] < 0]
+    if not big or not left:
         return out
-    for k, dep in enumerate(named):
-        if out[k] >= 0:
-            continue
+    ext = _match_scores([rgb_kept[i] for i in big], [named[k] for k in left], cfg, extent=True)
+    for col, k in enumerate(left):
         # A piece the classifier named as something else (a cat under a chair) stays apart.
-        scores = [
-            _same_object(rgb_kept[i], dep, cfg, extent=True)
-            if dep.category in (OTHER, category_of(rgb_kept[i].detection.class_name))
-            else -1.0
-            for i in big
-        ]
-        j = int(np.argmax(scores))
-        if scores[j] >= 0:
-            out[k] = big[j]
+        for row, i in enumerate(big):
+            if named[k].category not in (OTHER, category_of(rgb_kept[i].detection.class_name)):
+                ext[row, col] = -1.0
+        row = int(np.argmax(ext[:, col]))
+        if ext[row, col] >= 0:
+            out[k] = big[row]
     return out
 
 

@@ -43,15 +43,22 @@ def ray_dot_normal(
     normal: np.ndarray,
     stride_px: int = 1,
     out: np.ndarray | None = None,
+    box: tuple[slice, slice] | None = None,
 ) -> np.ndarray:
     """``n . (x/z, y/z, 1)`` per pixel of a (strided) grid, shape (H/s, W/s), float32.
 
     Height above the plane of a pixel at depth z is ``z * ray_dot_normal + d``.
-    ``out``: an optional float32 array of that shape to write into.
+    ``out``: an optional float32 array of that shape to write into. ``box``: (rows, cols)
+    slices of the full-resolution image (unit steps, with ``stride_px`` 1) to cover only.
     """
     h, w = intrinsics.height_px, intrinsics.width_px
-    u = np.arange(0, w, stride_px, dtype=np.float32)
-    v = np.arange(0, h, stride_px, dtype=np.float32)
+    if box is None:
+        u = np.arange(0, w, stride_px, dtype=np.float32)
+        v = np.arange(0, h, stride_px, dtype=np.float32)
+    else:
+        rows, cols = box
+        u = np.arange(*cols.indices(w), dtype=np.float32)
+        v = np.arange(*rows.indices(h), dtype=np.float32)
     a = (u - np.float32(intrinsics.cx_px)) * np.float32(normal[0] / intrinsics.fx_px)
     b = (v - np.float32(intrinsics.cy_px)) * np.float32(normal[1] / intrinsics.fy_px)
     a += np.float32(normal[2])

@@ -21,6 +21,7 @@ DESCRIPTION = "whole pipeline per 640x480 frame (both paths, naming, fusion, rul
 TARGET_MS = 60.0
 RANDOM_SCENES = 4
 SHARED = Path(__file__).resolve().parents[3].parent / "shared" / "data"
+TUM_DEPTH_SCALE_M = 0.0002
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -47,6 +48,22 @@ def _frames(n_random: int) -> list[tuple[str, Any, Any]]:
         cam = CameraIntrinsics(525.0, 525.0, 320.0, 240.0, 640, 480)
         for frame in list(open_source(floor_dir, camera=cam).iter_frames(skip_bad=True))[:1]:
             out.append((f"real pcl_floor {frame.frame_id}", frame, None))
+    tum_dir = SHARED / "tum"
+    if (tum_dir / "TUM_color.png").is_file() and (tum_dir / "TUM_depth.png").is_file():
+        # An office with many depth objects (two chairs cut into 19 pieces, desk clutter):
+        # the fusion and rules' worst real case. TUM fr1 camera; depth PNG 5000 per metre.
+        from fallguard.frame import CameraIntrinsics
+        from fallguard.io.images import read_color, read_depth_png
+        from fallguard.pipeline import make_frame
+
+        cam = CameraIntrinsics(525.0, 525.0, 319.5, 239.5, 640, 480)
+        frame, _ = make_frame(
+            read_color(tum_dir / "TUM_color.png"),
+            read_depth_png(tum_dir / "TUM_depth.png", TUM_DEPTH_SCALE_M),
+            cam,
+            frame_id="TUM",
+        )
+        out.append(("real TUM office", frame, None))
     return out
 
 

@@ -52,8 +52,8 @@ object) is its box. Both positions are kept.
 Support: the depth in the RGB box's bottom-centre region (``support_height_m`` of the
 localization) is where the object stands. An object whose box bottom meets the floor
 there stands on the floor even when its depth segment or pieces are higher up (a chair
-seen by its seat): the fused bottom is the lowest of the pieces, the segment and the
-support.
+seen by its seat): the fused bottom is the lowest of its pieces' bottoms (RGB only: of
+its depth segment's) and the support.
 """
 
 from __future__ import annotations

@@ -41,7 +41,11 @@ def floor_basis(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     e1 /= float(np.sqrt(e1 @ e1))
     # n x e1, written out (np.cross costs more than the rest of this function).
     e2 = np.array(
-        [n[1] * e1[2] - n[2] * e1[1], n[2] * e1[0] - n[0] * e1[2], n[0] * e1[1] - n[1] * e1[0]]
+        [
+            n[1] * e1[2] - n[2] * e1[1],
+            n[2] * e1[0] - n[0] * e1[2],
+            n[0] * e1[1] - n[1] * e1[0],
+        ]
     )
     return e1, e2
 
@@ -55,7 +59,10 @@ def _upsample_nearest(grid: np.ndarray, s: int, shape: tuple[int, int]) -> np.nd
     times faster than OpenCV's nearest resize.
     """
     hh, ww = grid.shape
-    wide = {np.dtype(np.uint8): (np.uint16, 0x0101), np.dtype(np.uint16): (np.uint32, 0x10001)}
+    wide = {
+        np.dtype(np.uint8): (np.uint16, 0x0101),
+        np.dtype(np.uint16): (np.uint32, 0x10001),
+    }
     if s == 1:
         up = grid
     elif s == 2 and grid.dtype in wide:
@@ -80,34 +87,25 @@ def _measure(
     floor: FloorPlane,
     rays_x: np.ndarray,
     rays_y: np.ndarray,
-    crop: np.ndarray,
+    rr: np.ndarray,
+    cc: np.ndarray,
+    mask: np.ndarray,
+    bbox_px: tuple[int, int, int, int],
     n_points: int,
-    ys: slice,
-    xs: slice,
-    obj_id: int,
     e1: np.ndarray,
     e2: np.ndarray,
-    max_sample_points: int,
 ) -> DepthObject:
-    """Measure one object given its mask ``crop`` inside the pixel box (ys, xs).
+    """Measure one object from a sample of its pixels, rows ``rr`` and columns ``cc``.
 
     ``rays_x`` (W,), ``rays_y`` (H,) are ``(u - cx) / fx`` and ``(v - cy) / fy``;
-    ``n_points`` is the mask's pixel count; ``e1``, ``e2`` span the floor plane.
-    Heights, centroid, footprint and colour come from every k-th of the object's pixels
-    in raster order, ``k = n_points // max_sample_points`` (between ``max_sample_points``
-    and twice that many points): an even spread over the object that gives the same
-    statistics within millimetres at a fraction of the cost of all of them.
+    ``mask`` (H, W) bool, ``bbox_px`` and ``n_points`` describe all its pixels; ``e1``,
+    ``e2`` span the floor plane. The sample (every k-th pixel in raster order, see
+    ``DepthConfig.object_sample_points``) is an even spread over the object: heights,
+    centroid, footprint and colour come out within millimetres of using all pixels, at a
+    fraction of the cost.
     """
-    step = max(1, n_points // max_sample_points)
-    flat = np.flatnonzero(crop)
-    if step > 1:
-        flat = flat[::step]
     # Flat indices into the full image: every gather below is one take on a 1-D array.
-    width = frame.depth_m.shape[1]
-    rr, cc = np.divmod(flat, crop.shape[1])
-    rr += ys.start
-    cc += xs.start
-    idx = rr * width + cc
+    idx = rr * frame.depth_m.shape[1] + cc
     zs_ = frame.depth_m.ravel().take(idx)
     xs_ = zs_ * rays_x.take(cc)
     ys_ = zs_ * rays_y.take(rr)
@@ -133,13 +131,11 @@ def _measure(
         if frame.T_world_camera is not None
         else None
     )
-    mask = np.zeros(frame.depth_m.shape, dtype=bool)
-    mask[ys, xs] = crop
     # OpenCV's mean of an (n, 1, 3) image: numpy's axis-0 mean of (n, 3) uint8 is ~10x slower.
     mean_color = cv2.mean(frame.color.reshape(-1, 3).take(idx, axis=0).reshape(-1, 1, 3))
     return DepthObject(
         mask=mask,
-        bbox_px=(int(xs.start), int(ys.start), int(xs.stop), int(ys.stop)),
+        bbox_px=bbox_px,
         centroid_camera_m=centroid,
         centroid_world_m=world,
         extent_m=np.array([length, width, top - bottom]),
@@ -148,7 +144,6 @@ def _measure(
         footprint_area_m2=area,
         n_points=n_points,
         mean_color=np.round(mean_color[:3]).astype(np.uint8),
-        id=obj_id,
         extra={"robust_top_height_m": robust_top},
     )
 
@@ -254,7 +249,10 @@ def detect_obstacles(
     h_box += np.float32(floor.offset_camera_m)
     k = config.floor_margin_k_sigma
     margin = cv2.multiply(
-        z_box, z_box, dst=scratch("margin", shape, np.float32), scale=k * config.noise_sigma2_per_m
+        z_box,
+        z_box,
+        dst=scratch("margin", shape, np.float32),
+        scale=k * config.noise_sigma2_per_m,
     )
     margin += np.float32(k * config.noise_sigma0_m)
     margin *= np.abs(rdn, out=rdn)
@@ -288,30 +286,27 @@ def detect_obstacles(
         gy = slice(sl_g[0].start * s, min(sl_g[0].stop * s, R1 - R0))
         gx = slice(sl_g[1].start * s, min(sl_g[1].stop * s, C1 - C0))
         crop = full[gy, gx] == k_obj
-        rows_in = np.flatnonzero(crop.any(axis=1))
-        if len(rows_in) == 0:
-            continue
-        cols_in = np.flatnonzero(crop.any(axis=0))
-        crop = crop[rows_in[0] : rows_in[-1] + 1, cols_in[0] : cols_in[-1] + 1]
-        n_points = int(np.count_nonzero(crop))
+        flat = np.flatnonzero(crop)  # raster order: the first and last give the rows
+        n_points = len(flat)
         if n_points < config.min_object_points:
             continue
-        ys = slice(R0 + gy.start + int(rows_in[0]), R0 + gy.start + int(rows_in[-1]) + 1)
-        xs = slice(C0 + gx.start + int(cols_in[0]), C0 + gx.start + int(cols_in[-1]) + 1)
-        obj = _measure(
-            frame,
-            floor,
-            rays_x,
-            rays_y,
-            crop,
-            n_points,
-            ys,
-            xs,
-            k_obj,
-            e1,
-            e2,
-            config.object_sample_points,
+        wc = crop.shape[1]
+        r_first, r_last = int(flat[0]) // wc, int(flat[-1]) // wc
+        cols_in = np.flatnonzero(crop[r_first : r_last + 1].any(axis=0))
+        y0, x0 = R0 + gy.start, C0 + gx.start
+        bbox = (
+            x0 + int(cols_in[0]),
+            y0 + r_first,
+            x0 + int(cols_in[-1]) + 1,
+            y0 + r_last + 1,
         )
+        mask = np.zeros(depth.shape, dtype=bool)
+        mask[y0 : y0 + crop.shape[0], x0 : x0 + wc] = crop
+        step = max(1, n_points // config.object_sample_points)
+        rr, cc = np.divmod(flat[::step] if step > 1 else flat, wc)
+        rr += y0
+        cc += x0
+        obj = _measure(frame, floor, rays_x, rays_y, rr, cc, mask, bbox, n_points, e1, e2)
         size = max(float(obj.extent_m.max()), 0.0)
         if (
             obj.extra["robust_top_height_m"] < config.min_object_height_m

@@ -79,21 +79,12 @@ def floor_margin_m(depth_m: np.ndarray, ray_dot_n: np.ndarray, config: DepthConf
     """
     m = config.sigma_z_m(depth_m) * np.abs(ray_dot_n)
     m *= np.float32(config.floor_margin_k_sigma)
-    np.clip(
-        m,
-        np.float32(config.floor_margin_min_m),
-        np.float32(config.floor_margin_max_m),
-        out=m,
-    )
+    np.clip(m, np.float32(config.floor_margin_min_m), np.float32(config.floor_margin_max_m), out=m)
     return m
 
 
 def _hypotheses(
-    pts: np.ndarray,
-    rows: np.ndarray,
-    cols: np.ndarray,
-    index: np.ndarray,
-    config: DepthConfig,
+    pts: np.ndarray, rows: np.ndarray, cols: np.ndarray, index: np.ndarray, config: DepthConfig
 ) -> tuple[np.ndarray, np.ndarray]:
     """Seeded plane hypotheses from local triplets: normals (K, 3) and offsets (K,)."""
     rng = np.random.default_rng(config.ransac_seed)
@@ -115,11 +106,7 @@ def _hypotheses(
     a, b = (p2 - p1).T, (p3 - p1).T
     # a x b, written out (np.cross costs more than the rest of the sampling).
     normals = np.stack(
-        [
-            a[1] * b[2] - a[2] * b[1],
-            a[2] * b[0] - a[0] * b[2],
-            a[0] * b[1] - a[1] * b[0],
-        ],
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]],
         axis=1,
     )
     norm = np.sqrt(np.einsum("ij,ij->i", normals, normals))
@@ -133,10 +120,7 @@ def _hypotheses(
 
 
 def _plausible(
-    normals: np.ndarray,
-    offsets: np.ndarray,
-    T_world_camera: np.ndarray | None,
-    config: DepthConfig,
+    normals: np.ndarray, offsets: np.ndarray, T_world_camera: np.ndarray | None, config: DepthConfig
 ) -> np.ndarray:
     """Which planes may be the floor (see the module docstring); shape (K,), bool."""
     if T_world_camera is not None:
@@ -212,10 +196,7 @@ def _plane_distance(pts: np.ndarray, normal: np.ndarray, offset: float) -> np.nd
 
 
 def _points(
-    depth_m: np.ndarray,
-    rows: np.ndarray,
-    cols: np.ndarray,
-    intrinsics: CameraIntrinsics,
+    depth_m: np.ndarray, rows: np.ndarray, cols: np.ndarray, intrinsics: CameraIntrinsics
 ) -> np.ndarray:
     """Camera-frame points (N, 3) float32 of the given pixels of a depth grid."""
     z = depth_m[rows, cols].astype(np.float32)
@@ -273,11 +254,7 @@ def fit_floor_organized(
     ok = _plausible(normals, offsets, T_world_camera, config)
     if not ok.any():
         what = "matching the pose" if T_world_camera is not None else "seen from above"
-        return (
-            FloorPlane.none(f"no plane {what} (walls and ceilings are not floor)"),
-            None,
-            None,
-        )
+        return FloorPlane.none(f"no plane {what} (walls and ceilings are not floor)"), None, None
     normals, offsets = normals[ok], offsets[ok]
     z = pts[:, 2]
     thr = (config.floor_inlier_k_sigma * config.sigma_z_m(z) + config.floor_inlier_min_m).astype(

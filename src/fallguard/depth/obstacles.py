@@ -41,11 +41,7 @@ def floor_basis(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     e1 /= float(np.sqrt(e1 @ e1))
     # n x e1, written out (np.cross costs more than the rest of this function).
     e2 = np.array(
-        [
-            n[1] * e1[2] - n[2] * e1[1],
-            n[2] * e1[0] - n[0] * e1[2],
-            n[0] * e1[1] - n[1] * e1[0],
-        ]
+        [n[1] * e1[2] - n[2] * e1[1], n[2] * e1[0] - n[0] * e1[2], n[0] * e1[1] - n[1] * e1[0]]
     )
     return e1, e2
 
@@ -59,10 +55,7 @@ def _upsample_nearest(grid: np.ndarray, s: int, shape: tuple[int, int]) -> np.nd
     times faster than OpenCV's nearest resize.
     """
     hh, ww = grid.shape
-    wide = {
-        np.dtype(np.uint8): (np.uint16, 0x0101),
-        np.dtype(np.uint16): (np.uint32, 0x10001),
-    }
+    wide = {np.dtype(np.uint8): (np.uint16, 0x0101), np.dtype(np.uint16): (np.uint32, 0x10001)}
     if s == 1:
         up = grid
     elif s == 2 and grid.dtype in wide:
@@ -249,10 +242,7 @@ def detect_obstacles(
     h_box += np.float32(floor.offset_camera_m)
     k = config.floor_margin_k_sigma
     margin = cv2.multiply(
-        z_box,
-        z_box,
-        dst=scratch("margin", shape, np.float32),
-        scale=k * config.noise_sigma2_per_m,
+        z_box, z_box, dst=scratch("margin", shape, np.float32), scale=k * config.noise_sigma2_per_m
     )
     margin += np.float32(k * config.noise_sigma0_m)
     margin *= np.abs(rdn, out=rdn)
@@ -294,12 +284,7 @@ def detect_obstacles(
         r_first, r_last = int(flat[0]) // wc, int(flat[-1]) // wc
         cols_in = np.flatnonzero(crop[r_first : r_last + 1].any(axis=0))
         y0, x0 = R0 + gy.start, C0 + gx.start
-        bbox = (
-            x0 + int(cols_in[0]),
-            y0 + r_first,
-            x0 + int(cols_in[-1]) + 1,
-            y0 + r_last + 1,
-        )
+        bbox = (x0 + int(cols_in[0]), y0 + r_first, x0 + int(cols_in[-1]) + 1, y0 + r_last + 1)
         mask = np.zeros(depth.shape, dtype=bool)
         mask[y0 : y0 + crop.shape[0], x0 : x0 + wc] = crop
         step = max(1, n_points // config.object_sample_points)

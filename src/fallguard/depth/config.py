@@ -44,7 +44,8 @@ class DepthConfig:
     Floor (support plane)
     ~~~~~~~~~~~~~~~~~~~~~
     ransac_sample_stride_px : int
-        RANSAC scores planes on every n-th pixel in both directions.
+        RANSAC scores planes on every n-th pixel in both directions (16: 1200 samples of a
+        640x480 frame, ten for every 1% of it; the refinement then uses far more points).
     ransac_hypotheses : int
         Plane hypotheses per frame, all scored in one batched operation.
     ransac_seed : int
@@ -133,7 +134,7 @@ class DepthConfig:
     min_depth_m: float = 0.3
     max_depth_m: float = 5.0
 
-    ransac_sample_stride_px: int = 12
+    ransac_sample_stride_px: int = 16
     ransac_hypotheses: int = 128
     ransac_seed: int = 0
     floor_inlier_k_sigma: float = 3.0

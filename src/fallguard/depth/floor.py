@@ -72,14 +72,27 @@ def ray_dot_normal(
     return np.add(b[:, None], a[None, :], out=out)
 
 
-def floor_margin_m(depth_m: np.ndarray, ray_dot_n: np.ndarray, config: DepthConfig) -> np.ndarray:
+def floor_margin_m(
+    depth_m: np.ndarray, ray_dot_n: np.ndarray, config: DepthConfig, out: np.ndarray | None = None
+) -> np.ndarray:
     """Height (m) below which a point is floor: ``k * sigma_h(z)``, clipped.
 
     Depth noise acts along the ray; seen along the floor normal it shrinks by the cosine
-    of the incidence angle (``|n . ray| / ray_z``, with ray = (x/z, y/z, 1)).
+    of the incidence angle (``|n . ray| / ray_z``, with ray = (x/z, y/z, 1)). ``depth_m``
+    and ``ray_dot_n`` are float32 arrays of one shape; ``out`` an optional float32 array
+    of that shape to write into.
     """
-    m = config.sigma_z_m(depth_m) * np.abs(ray_dot_n)
-    m *= np.float32(config.floor_margin_k_sigma)
+    # In place with the constants folded: |((k * s2) * z^2 + k * s0) * (n . ray)|.
+    k = config.floor_margin_k_sigma
+    z = np.asarray(depth_m, dtype=np.float32)
+    if z.ndim == 2:  # OpenCV's product takes the scale in the same pass
+        m = cv2.multiply(z, z, dst=out, scale=k * config.noise_sigma2_per_m)
+    else:
+        m = np.multiply(z, z, out=out)
+        m *= np.float32(k * config.noise_sigma2_per_m)
+    m += np.float32(k * config.noise_sigma0_m)
+    m *= ray_dot_n
+    np.abs(m, out=m)
     np.clip(m, np.float32(config.floor_margin_min_m), np.float32(config.floor_margin_max_m), out=m)
     return m
 

@@ -13,7 +13,12 @@ import numpy as np
 from scipy import ndimage
 
 from fallguard.depth.config import DepthConfig
-from fallguard.depth.floor import fit_floor_organized, ray_dot_normal, valid_depth
+from fallguard.depth.floor import (
+    fit_floor_organized,
+    floor_margin_m,
+    ray_dot_normal,
+    valid_depth,
+)
 from fallguard.depth.heap import keep_heap_pad
 from fallguard.depth.segment import block_mean_depth, grow_regions, scratch
 from fallguard.depth.types import DepthObject, FloorPlane
@@ -232,26 +237,13 @@ def detect_obstacles(
     R0, R1 = r0 * s, min(depth.shape[0], r1 * s)
     C0, C1 = c0 * s, min(depth.shape[1], c1 * s)
     box = (slice(R0, R1), slice(C0, C1))
-    # Heights and noise margins at full resolution, in the box only. The margin
-    # k * sigma_z(z) * |n . ray| is computed in place with the constants folded:
-    # ((k * s2) * z^2 + k * s0) * |n . ray|, clipped to [min, max].
+    # Heights and noise margins at full resolution, in the box only.
     shape = (R1 - R0, C1 - C0)
     z_box = depth[box]
     rdn = ray_dot_normal(frame.intrinsics, n, box=box, out=scratch("rdn", shape, np.float32))
     h_box = np.multiply(z_box, rdn, out=scratch("h_box", shape, np.float32))
     h_box += np.float32(floor.offset_camera_m)
-    k = config.floor_margin_k_sigma
-    margin = cv2.multiply(
-        z_box, z_box, dst=scratch("margin", shape, np.float32), scale=k * config.noise_sigma2_per_m
-    )
-    margin += np.float32(k * config.noise_sigma0_m)
-    margin *= np.abs(rdn, out=rdn)
-    np.clip(
-        margin,
-        np.float32(config.floor_margin_min_m),
-        np.float32(config.floor_margin_max_m),
-        out=margin,
-    )
+    margin = floor_margin_m(z_box, rdn, config, out=scratch("margin", shape, np.float32))
     with np.errstate(invalid="ignore"):
         above = h_box > margin
         above &= h_box < np.float32(config.max_object_height_m)

@@ -92,7 +92,8 @@ def _measure(
     n_points: int,
     e1: np.ndarray,
     e2: np.ndarray,
-) -> DepthObject:
+    min_height_m: float,
+) -> DepthObject | None:
     """Measure one object from a sample of its pixels, rows ``rr`` and columns ``cc``.
 
     ``rays_x`` (W,), ``rays_y`` (H,) are ``(u - cx) / fx`` and ``(v - cy) / fy``;
@@ -100,7 +101,8 @@ def _measure(
     ``e2`` span the floor plane. The sample (every k-th pixel in raster order, see
     ``DepthConfig.object_sample_points``) is an even spread over the object: heights,
     centroid, footprint and colour come out within millimetres of using all pixels, at a
-    fraction of the cost.
+    fraction of the cost. None (and nothing more measured) when the object's upper
+    quarter (75th height percentile) is below ``min_height_m``.
     """
     # Flat indices into the full image: every gather below is one take on a 1-D array.
     idx = rr * frame.depth_m.shape[1] + cc
@@ -114,12 +116,19 @@ def _measure(
     h += np.float32(floor.offset_camera_m)
     ranks = [min(n_sample - 1, int(n_sample * q / 100.0)) for q in _PERCENTILES]
     bottom, robust_top, top = (float(q) for q in np.partition(h, ranks)[ranks])
+    if robust_top < min_height_m:
+        return None
     # float32 sums are pairwise (exact to ~1e-6 here), several times cheaper than float64.
     centroid = np.array([float(c.sum()) for c in (xs_, ys_, zs_)]) / n_sample
     # Footprint: the points projected on the floor's two in-plane axes.
+    u = xs_ * np.float32(e1[0]) + ys_ * np.float32(e1[1]) + zs_ * np.float32(e1[2])
+    v = xs_ * np.float32(e2[0]) + ys_ * np.float32(e2[1]) + zs_ * np.float32(e2[2])
+    # The hull sorts its points by x first; handed them sorted by numpy's argsort, it takes
+    # half the time (same hull: it depends only on the set of points).
+    order = np.argsort(u)
     xy = np.empty((n_sample, 2), dtype=np.float32)
-    xy[:, 0] = xs_ * np.float32(e1[0]) + ys_ * np.float32(e1[1]) + zs_ * np.float32(e1[2])
-    xy[:, 1] = xs_ * np.float32(e2[0]) + ys_ * np.float32(e2[1]) + zs_ * np.float32(e2[2])
+    xy[:, 0] = u.take(order)
+    xy[:, 1] = v.take(order)
     hull = cv2.convexHull(xy)  # the rectangle and the area need only the hull
     (_, _), (len1, len2), _ = cv2.minAreaRect(hull)
     length, width = max(len1, len2), min(len1, len2)
@@ -260,6 +269,7 @@ def detect_obstacles(
         intr.fy_px
     )
     objects: list[DepthObject] = []
+    min_height_m = config.min_object_height_m
     # Object boxes from the grid labels (s^2 times fewer pixels), tightened at full
     # resolution: the margin test may have removed the box's outer rows or columns.
     for k_obj, sl_g in enumerate(ndimage.find_objects(labels_crop), start=1):
@@ -283,13 +293,13 @@ def detect_obstacles(
         rr, cc = np.divmod(flat[::step] if step > 1 else flat, wc)
         rr += y0
         cc += x0
-        obj = _measure(frame, floor, rays_x, rays_y, rr, cc, mask, bbox, n_points, e1, e2)
+        obj = _measure(
+            frame, floor, rays_x, rays_y, rr, cc, mask, bbox, n_points, e1, e2, min_height_m
+        )
+        if obj is None:
+            continue
         size = max(float(obj.extent_m.max()), 0.0)
-        if (
-            obj.extra["robust_top_height_m"] < config.min_object_height_m
-            or size < config.min_object_size_m
-            or size > config.max_object_size_m
-        ):
+        if size < config.min_object_size_m or size > config.max_object_size_m:
             continue
         objects.append(obj)
     objects.sort(key=lambda o: float(np.linalg.norm(o.centroid_camera_m)))

@@ -235,12 +235,7 @@ def detect_obstacles(
     )
     if n_labels == 0:
         return floor, []
-    counts = np.bincount(labels_crop.ravel(), minlength=n_labels + 1)
-    keep = counts >= min_grid_points
-    keep[0] = False
-    remap = np.zeros(n_labels + 1, dtype=np.uint16 if n_labels < 65535 else np.int32)
-    remap[keep] = np.arange(1, int(keep.sum()) + 1)
-    labels_crop = remap.take(labels_crop)
+    # No region is smaller than min_grid_points: each grew from a seed at least that big.
     # Full-resolution labels of the crop: nearest upsampling, then only pixels that are
     # themselves above the floor margin (and below the highest obstacle).
     R0, R1 = r0 * s, min(depth.shape[0], r1 * s)

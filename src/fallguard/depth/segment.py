@@ -331,8 +331,9 @@ def grow_regions(
 
     Returns
     -------
-    labels : ndarray, shape (h, w), int32
-        0 for non-candidates, 1..n for regions (in no particular order).
+    labels : ndarray, shape (h, w), uint16 (int32 from 65535 regions on)
+        0 for non-candidates, 1..n for regions (in no particular order). Every region
+        holds at least ``min_seed_px`` pixels (its seed).
     n : int
         Number of regions.
     """
@@ -342,15 +343,16 @@ def grow_regions(
         edge |= edges
     edge = cv2.dilate(edge.view(np.uint8), np.ones((3, 3), np.uint8)).view(bool)
     nodes = (candidate & ~edge).view(np.uint8)
-    n, labels = cv2.connectedComponents(nodes, connectivity=4, ltype=cv2.CV_32S)
+    # The component sizes come with the labels (cheaper than counting them afterwards).
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(nodes, connectivity=4, ltype=cv2.CV_32S)
     # Components too small to be objects (strips cut off by edges) are not seeds: they
     # join the region they continue, like the edge pixels.
-    counts = np.bincount(labels.ravel(), minlength=n)
-    keep = counts >= min_seed_px
+    keep = stats[:, cv2.CC_STAT_AREA] >= min_seed_px
     keep[0] = False
-    remap = np.zeros(n, dtype=np.int32)
-    n = int(keep.sum())
-    remap[keep] = np.arange(1, n + 1, dtype=np.int32)
+    n_kept = int(keep.sum())
+    remap = np.zeros(n, dtype=np.uint16 if n_kept < np.iinfo(np.uint16).max else np.int32)
+    n = n_kept
+    remap[keep] = np.arange(1, n + 1)
     labels = remap.take(labels)  # take: twice as fast as fancy indexing here
     todo = candidate & (labels == 0)
     if n and todo.any():

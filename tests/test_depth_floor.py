@@ -117,7 +117,7 @@ def test_config_from_toml(tmp_path):
     assert cfg.min_object_points == 300
     assert cfg.jump_k_sigma == DepthConfig().jump_k_sigma
     p.write_text("[depth]\nfloor_margin = 2\n")
-    with pytest.raises(InputError, match="unknown depth parameter"):
+    with pytest.raises(InputError, match=r"unknown \[depth\] key\(s\) floor_margin"):
         DepthConfig.from_toml(p)
     p.write_text("[depth]\nmin_object_points = 'many'\n")
     with pytest.raises(InputError, match="min_object_points must be int"):

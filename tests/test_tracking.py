@@ -286,7 +286,7 @@ def test_crash_mid_run_leaves_a_readable_database(tmp_path):
 
 def test_config_from_dict_rejects_unknown_keys():
     assert HazardMapConfig.from_dict({"confirm_after_frames": 5}).confirm_after_frames == 5
-    with pytest.raises(Exception, match="unknown tracking parameter"):
+    with pytest.raises(Exception, match=r"unknown \[tracking\] key\(s\) confirm_after"):
         HazardMapConfig.from_dict({"confirm_after": 5})
 
 

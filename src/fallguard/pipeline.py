@@ -15,13 +15,13 @@ from __future__ import annotations
 
 import dataclasses
 import time
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from fallguard.config_file import dataclass_from_table, read_toml
 from fallguard.depth.config import DepthConfig
 from fallguard.depth.naming import NamedDepthObject, NamingConfig, name_depth_objects
 from fallguard.depth.types import DepthObject, FloorPlane
@@ -122,14 +122,8 @@ class PipelineConfig:
     def from_file(cls, path: str | Path) -> PipelineConfig:
         """A TOML file: top-level ``[pipeline]`` keys, and ``[localization]``, ``[depth]``,
         ``[naming]`` and ``[fusion]`` tables; relative paths are relative to the file."""
-        path = Path(path)
-        try:
-            data = tomllib.loads(path.read_text())
-        except FileNotFoundError:
-            raise InputError(path, "pipeline config file not found") from None
-        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-            raise InputError(path, f"cannot read the pipeline config ({exc})") from None
-        return cls.from_dict(data, str(path), base_dir=path.parent)
+        data = read_toml(path, "pipeline config file")
+        return cls.from_dict(data, str(path), base_dir=Path(path).parent)
 
     @classmethod
     def from_dict(
@@ -145,25 +139,22 @@ class PipelineConfig:
         if bad:
             raise InputError(source, f"unknown [pipeline] key(s) {', '.join(bad)}")
         for key in ("detector_path", "classifier_path", "rules_file", "map_file"):
-            if top.get(key) and base_dir is not None and not Path(top[key]).is_absolute():
+            value = top.get(key)
+            if isinstance(value, str) and value and base_dir and not Path(value).is_absolute():
                 top[key] = str(base_dir / top[key])
-        kw: dict[str, Any] = dict(top)
-        kw["localization"] = _sub(LocalizeConfig, data.get("localization", {}), source)
-        kw["depth"] = DepthConfig().with_overrides(**data.get("depth", {}))
-        kw["naming"] = _sub(NamingConfig, data.get("naming", {}), source)
-        kw["fusion"] = _sub(FusionConfig, data.get("fusion", {}), source)
-        try:
-            return cls(**kw)
-        except TypeError as exc:
-            raise InputError(source, str(exc)) from None
-
-
-def _sub(kind: type, values: dict[str, Any], source: str) -> Any:
-    known = {f.name for f in dataclasses.fields(kind)}
-    bad = sorted(set(values) - known)
-    if bad:
-        raise InputError(source, f"unknown {kind.__name__} key(s) {', '.join(bad)}")
-    return kind(**values)
+        config = dataclass_from_table(cls, top, source, "pipeline")
+        return dataclasses.replace(
+            config,
+            **{
+                name: dataclass_from_table(kind, data.get(name, {}), source, name)
+                for name, kind in (
+                    ("localization", LocalizeConfig),
+                    ("depth", DepthConfig),
+                    ("naming", NamingConfig),
+                    ("fusion", FusionConfig),
+                )
+            },
+        )
 
 
 @dataclass

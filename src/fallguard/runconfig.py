@@ -8,11 +8,10 @@ paths are relative to the file. Used by ``fallguard run`` and the ROS node.
 
 from __future__ import annotations
 
-import tomllib
 from pathlib import Path
 from typing import Any
 
-from fallguard.errors import InputError
+from fallguard.config_file import read_toml
 from fallguard.tracking.hazard_map import HazardMapConfig
 
 
@@ -23,12 +22,7 @@ def load_run_config(path: str | Path | None) -> tuple[Any, HazardMapConfig]:
     if path is None or str(path) == "":
         return PipelineConfig(), HazardMapConfig()
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise InputError(path, "config file not found") from None
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise InputError(path, f"cannot read the config ({exc})") from None
+    data = read_toml(path, "config file")
     tracking = dict(data.pop("tracking", {}))
     db = tracking.get("db_path")
     if db and not Path(db).is_absolute():

@@ -20,13 +20,13 @@ scales with this sigma, so the same parameters hold near and far.
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from fallguard.config_file import dataclass_from_table, read_toml
 from fallguard.errors import InputError
 
 
@@ -190,34 +190,5 @@ class DepthConfig:
     @classmethod
     def from_toml(cls, path: str | Path, table: str = "depth") -> DepthConfig:
         """Defaults overridden by the ``[depth]`` table (or the top level) of a TOML file."""
-        path = Path(path)
-        try:
-            data = tomllib.loads(path.read_text())
-        except FileNotFoundError:
-            raise InputError(path, "depth config file not found") from None
-        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-            raise InputError(path, f"cannot read depth config ({exc})") from None
-        values = data.get(table, data)
-        if not isinstance(values, dict):
-            raise InputError(path, f"[{table}] must be a table")
-        defaults = cls()
-        out: dict[str, Any] = {}
-        for f in fields(cls):
-            if f.name not in values:
-                continue
-            value = values[f.name]
-            expected = type(getattr(defaults, f.name))
-            if expected is float and isinstance(value, int) and not isinstance(value, bool):
-                value = float(value)
-            # bool is an int in Python: accept it only where the field is a bool.
-            if not isinstance(value, expected) or (
-                isinstance(value, bool) and expected is not bool
-            ):
-                raise InputError(
-                    path, f"{f.name} must be {expected.__name__}, got {type(value).__name__}"
-                )
-            out[f.name] = value
-        unknown = sorted(k for k in values if k not in {f.name for f in fields(cls)})
-        if unknown:
-            raise InputError(path, f"unknown depth parameter(s): {', '.join(unknown)}")
-        return replace(defaults, **out)
+        data = read_toml(path, "depth config file")
+        return dataclass_from_table(cls, data.get(table, data), str(path), table)

@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from fallguard.config_file import read_toml
 from fallguard.depth.naming import MIN_SIZE_M
 from fallguard.errors import InputError
 from fallguard.fusion.fuse import FusedObject
@@ -60,14 +61,7 @@ class RulesConfig:
         base = cls.default_file()
         if path is None:
             return base
-        path = Path(path)
-        try:
-            data = tomllib.loads(path.read_text())
-        except FileNotFoundError:
-            raise InputError(path, "rules file not found") from None
-        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-            raise InputError(path, f"cannot read the rules file ({exc})") from None
-        return cls.from_dict(data, str(path), base)
+        return cls.from_dict(read_toml(path, "rules file"), str(path), base)
 
     @classmethod
     def from_dict(

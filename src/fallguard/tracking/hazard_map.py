@@ -25,13 +25,14 @@ map on the same store continues with its live hazards.
 from __future__ import annotations
 
 import logging
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from enum import StrEnum
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from fallguard.config_file import dataclass_from_table
 from fallguard.depth.types import FloorPlane
 from fallguard.errors import InputError
 from fallguard.frame import Frame
@@ -81,13 +82,7 @@ class HazardMapConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], source: str = "tracking") -> HazardMapConfig:
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise InputError(
-                source, f"unknown tracking parameter(s) {unknown} (known: {sorted(known)})"
-            )
-        cfg = cls(**data)
+        cfg = dataclass_from_table(cls, data, source, "tracking")
         if min(cfg.confirm_after_frames, cfg.clear_after_empty_views, cfg.severity_window) < 1:
             raise InputError(
                 source,

@@ -129,7 +129,6 @@ def test_region_growing_cuts_depth_jumps_and_concave_creases():
 
 
 def test_paper_scene_targets():
-    pytest.importorskip("fallguard.sim")
     from fallguard.eval.depth_sim import empty_floor_objects, paper_targets
 
     t = paper_targets(seed=0)

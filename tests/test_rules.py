@@ -128,11 +128,20 @@ def test_person_standing_is_ruled_out_lying_is_critical() -> None:
     sev, reason, _ = judge(lying, CFG, MAP)
     assert sev is Severity.CRITICAL
     assert reason == "person lying on the floor (top 0.35 m above the floor (<= 0.6)): a fall"
-    # Unknown heights (no depth, no floor): the box shape decides.
+    # Unknown heights (no depth, no floor): a wide box is only a possible fall (high), since
+    # nothing tells a person lying down from one close by or cut by the image edge.
     flat = _obj(
         "person", "person", bottom=float("nan"), top=float("nan"), bbox=(100, 300, 400, 400)
     )
-    assert judge(flat, CFG, MAP)[0] is Severity.CRITICAL
+    sev, reason, _ = judge(flat, CFG, MAP)
+    assert sev is Severity.HIGH
+    assert reason == (
+        "person possibly lying (box 3.0x wider than tall (>= 1.3), but no height above the "
+        "floor to confirm it): check"
+    )
+    # A known bottom on the floor with the top cut off confirms it.
+    cut = _obj("person", "person", bottom=0.05, top=float("nan"), bbox=(100, 0, 400, 100))
+    assert judge(cut, CFG, MAP)[0] is Severity.CRITICAL
     tall = _obj("person", "person", bottom=float("nan"), top=float("nan"), bbox=(100, 0, 200, 400))
     assert judge(tall, CFG, MAP)[0] is Severity.NONE
     # Cut by the top image edge: the measured top is not the person's top, use the box.

@@ -1,8 +1,9 @@
 <?xml version="1.0"?>
 <!-- fallguard: floor-hazard detection on an RGB-D camera.
      roslaunch fallguard fallguard.launch                       (RealSense topic names)
-     roslaunch fallguard fallguard.launch camera:=/xtion rgb:=rgb depth:=depth_registered \
-         world_frame:=map                                     (TIAGo's Xtion)
+     roslaunch fallguard fallguard.launch color_topic:=/xtion/rgb/image_raw \
+         depth_topic:=/xtion/depth_registered/image_raw \
+         info_topic:=/xtion/rgb/camera_info world_frame:=map   (TIAGo's Xtion)
      See docs/ros.md. -->
 <launch>
   <!-- Camera namespace and the image topics under it (defaults: realsense2_camera with

@@ -83,7 +83,7 @@ def clutter_targets(
     min_height_m: float = 0.03,
     min_width_m: float = 0.05,
     max_distance_m: float = 3.0,
-    min_visible_px: int = 100,
+    min_visible_px: int = 20,  # seen at all: not the depth path's own minimum size
     config=None,
 ) -> dict[str, Any]:
     from fallguard.depth.obstacles import detect_obstacles

@@ -49,7 +49,9 @@ DESCRIPTION = "hazard recall/precision and localization error on simulated or la
 MATCH_OVERLAP = 0.5
 DEPTH_MASK_IOU = 0.3
 DISTANCE_BINS_M = ((0.5, 1.0), (1.0, 2.0), (2.0, 3.0), (3.0, 4.5))
-MIN_VISIBLE_PX = 150
+# An object counts as a truth hazard once a few of its pixels are seen (not the detectors'
+# own minimum sizes, so that objects too small for them show up as misses).
+MIN_VISIBLE_PX = 20
 MAX_RANGE_M = 3.5
 MAP_RESOLUTION_M = 0.05
 MAP_MARGIN_M = 0.5
@@ -356,7 +358,8 @@ def _folder_frames(folder: Path):
     if not gts:
         raise InputError(folder, "no NAME_gt.json ground-truth files")
     by_name = {p.name[: -len("_gt.json")]: p for p in gts}
-    for frame in open_source(folder):
+    source = open_source(folder)
+    for frame in source.iter_frames(skip_bad=True):  # a corrupt frame is logged, not fatal
         gt = by_name.get(frame.frame_id)
         if gt is None:
             continue

@@ -43,6 +43,7 @@ class RulesConfig:
     lying_min_box_aspect: float = 1.3
     lying_max_bottom_height_m: float = 0.3
     person_lying: Severity = Severity.CRITICAL
+    person_maybe_lying: Severity = Severity.HIGH
     furniture_mid_room: Severity = Severity.MODERATE
     furniture_no_map: Severity = Severity.MODERATE
     default: Severity = Severity.HIGH
@@ -169,19 +170,28 @@ def _depth_top_m(obj: FusedObject) -> float:
     return max(tops) if tops else float("nan")
 
 
-def _is_lying(obj: FusedObject, cfg: RulesConfig, ctx: RuleContext) -> tuple[bool, str]:
-    """Whether a person lies on the floor, from geometry, and the evidence."""
+def _is_lying(obj: FusedObject, cfg: RulesConfig, ctx: RuleContext) -> tuple[bool | None, str]:
+    """Whether a person lies on the floor, from geometry, and the evidence.
+
+    None means "possibly": the box is wide, but with no height above the floor known (no
+    floor plane, no depth) nothing confirms that the person is down rather than close by
+    or cut by the image edge.
+    """
     x0, y0, x1, y1 = obj.bbox_px
     aspect = (x1 - x0) / max(1e-6, y1 - y0)
     bottom, top = obj.bottom_height_m, obj.top_height_m
-    bottom_ok = not math.isfinite(bottom) or bottom <= cfg.lying_max_bottom_height_m
+    bottom_known = math.isfinite(bottom)
+    bottom_ok = not bottom_known or bottom <= cfg.lying_max_bottom_height_m
     cut_at_top = y0 <= 1.0  # top of the person outside the image: top height unknown
     if math.isfinite(top) and not cut_at_top:
         if top <= cfg.lying_max_top_height_m and bottom_ok:
             return True, f"top {_fmt(top)} m above the floor (<= {cfg.lying_max_top_height_m})"
         return False, f"top {_fmt(top)} m above the floor"
     if aspect >= cfg.lying_min_box_aspect and bottom_ok:
-        return True, f"box {aspect:.1f}x wider than tall (>= {cfg.lying_min_box_aspect})"
+        why = f"box {aspect:.1f}x wider than tall (>= {cfg.lying_min_box_aspect})"
+        if not bottom_known:
+            return None, f"{why}, but no height above the floor to confirm it"
+        return True, why
     return False, f"box aspect {aspect:.1f}"
 
 
@@ -190,6 +200,8 @@ def judge(obj: FusedObject, cfg: RulesConfig, ctx: RuleContext) -> tuple[Severit
     cat = obj.category
     if cat == "person":
         lying, why = _is_lying(obj, cfg, ctx)
+        if lying is None:
+            return cfg.person_maybe_lying, f"person possibly lying ({why}): check", "person"
         if lying:
             return cfg.person_lying, f"person lying on the floor ({why}): a fall", "person"
         return Severity.NONE, f"person not lying ({why}): not a trip hazard", "person"

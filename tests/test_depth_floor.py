@@ -132,3 +132,15 @@ def test_config_from_toml(tmp_path):
     p.write_text("[depth]\nkeep_heap_pad = 1\n")
     with pytest.raises(InputError, match="keep_heap_pad must be bool"):
         DepthConfig.from_toml(p)
+
+
+def test_pose_with_a_world_floor_off_zero_needs_floor_z_world():
+    # A world frame whose origin is 0.4 m below the floor (e.g. a motion-capture frame).
+    frame, _ = render([box((1.5, 0.0), (0.3, 0.2, 0.2))], 1.0, 45.0)
+    frame.T_world_camera = frame.T_world_camera.copy()
+    frame.T_world_camera[2, 3] += 0.4
+    floor = fit_floor(frame)
+    assert not floor.found and "matching the pose" in floor.reason
+    floor = fit_floor(frame, DepthConfig(floor_z_world_m=0.4))
+    assert floor.found, floor.reason
+    assert abs(floor.camera_height_m - 1.0) < 0.001

@@ -68,7 +68,10 @@ class DepthConfig:
         Without a pose: the plane's distance from the camera must be in this range.
     pose_normal_tolerance_deg, pose_height_tolerance_m : float
         With ``T_world_camera``: the floor normal must be within this angle of world up
-        and the camera height within this distance of the pose's height.
+        and the camera height within this distance of the pose's height above the floor.
+    floor_z_world_m : float
+        Height of the floor in the world frame (0 for ROS ``map``/``odom``; set it for a
+        world such as a motion-capture frame whose origin is not on the floor).
 
     Floor removal
     ~~~~~~~~~~~~~
@@ -147,6 +150,7 @@ class DepthConfig:
     max_camera_height_m: float = 3.0
     pose_normal_tolerance_deg: float = 15.0
     pose_height_tolerance_m: float = 0.15
+    floor_z_world_m: float = 0.0
 
     floor_margin_k_sigma: float = 3.0
     floor_margin_min_m: float = 0.006

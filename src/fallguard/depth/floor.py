@@ -140,7 +140,7 @@ def _plausible(
     if T_world_camera is not None:
         up_camera = T_world_camera[:3, :3].T @ np.array([0.0, 0.0, 1.0])
         cos_tol = np.cos(np.radians(config.pose_normal_tolerance_deg))
-        height = T_world_camera[2, 3]
+        height = T_world_camera[2, 3] - config.floor_z_world_m
         return (normals @ up_camera >= cos_tol) & (
             np.abs(offsets - height) <= config.pose_height_tolerance_m
         )

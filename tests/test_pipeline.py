@@ -231,3 +231,28 @@ def test_scheduling_variants_give_the_same_verdicts(paper, paper_map: Path, over
 
     assert verdicts(other) == verdicts(base)
     assert len(other.ruled_out) == len(base.ruled_out)
+
+
+def test_detect_cli_color_only_with_camera_height_and_pitch(paper, tmp_path: Path, capsys) -> None:
+    # No depth and no pose: the floor ray from a configured head camera places each box.
+    frame, truth = paper
+    paths = write_frame(tmp_path, "p", frame, truth)
+    out = tmp_path / "color_only.json"
+    argv = ["detect", "--color", str(paths["color"]), "--camera", str(paths["camera"])]
+    assert main([*argv, "--camera-height", "1.1", "--camera-pitch", "40", "--json", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    assert any("no depth image" in w for w in doc["warnings"])
+    dist = {i.name: [] for i in truth.instances}
+    for inst in truth.instances:
+        dist[inst.name].append(inst.distance_m)
+    found = {"cat": 0, "book": 0}
+    for h in doc["hazards"]:
+        assert h["position_camera"] is not None and h["sources"] == ["rgb"]
+        if h["label"] in found:
+            found[h["label"]] += 1
+            d = float(np.linalg.norm(h["position_camera"]))
+            assert min(abs(d - t) for t in dist[h["label"]]) < 0.15, (h["label"], d)
+    assert found == {"cat": 2, "book": 1}
+    capsys.readouterr()
+    assert main([*argv, "--camera-height", "1.1"]) == 2
+    assert "give both or neither" in capsys.readouterr().err

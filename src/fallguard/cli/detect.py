@@ -15,6 +15,7 @@ name folders (one ``NAME.json`` / ``NAME.png`` per frame) unless ``--json`` ends
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -45,6 +46,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--localization",
         choices=("histogram", "kmeans", "double_threshold"),
         help="depth-in-box method of the RGB path",
+    )
+    parser.add_argument(
+        "--camera-height",
+        type=float,
+        metavar="M",
+        help="camera height above the floor (m), for the floor-ray fallback without depth or pose",
+    )
+    parser.add_argument(
+        "--camera-pitch",
+        type=float,
+        metavar="DEG",
+        help="camera pitch below horizontal (deg), with --camera-height",
     )
     parser.add_argument("--json", dest="json_out", help="write the detections JSON here")
     parser.add_argument("--image", dest="image_out", help="write the annotated image here")
@@ -84,8 +97,8 @@ def hazard_table(result) -> str:
 
 
 def _config(args: argparse.Namespace):
+    from fallguard.errors import InputError
     from fallguard.pipeline import PipelineConfig
-    from fallguard.rgb.localize import LocalizeConfig
 
     cfg = PipelineConfig.from_file(args.config) if args.config else PipelineConfig()
     if args.map:
@@ -96,10 +109,16 @@ def _config(args: argparse.Namespace):
         cfg.detector = args.detector
     if args.detector_path:
         cfg.detector_path = args.detector_path
+    changes: dict[str, object] = {}
     if args.localization:
-        fields = dict(vars(cfg.localization))
-        fields["method"] = args.localization
-        cfg.localization = LocalizeConfig(**fields)
+        changes["method"] = args.localization
+    if (args.camera_height is None) != (args.camera_pitch is None):
+        raise InputError("--camera-height/--camera-pitch", "give both or neither")
+    if args.camera_height is not None:
+        changes["fallback_camera_height_m"] = args.camera_height
+        changes["fallback_camera_pitch_deg"] = args.camera_pitch
+    if changes:
+        cfg.localization = dataclasses.replace(cfg.localization, **changes)
     return cfg
 
 

@@ -13,6 +13,7 @@ from fallguard.cli import main
 from fallguard.errors import InputError
 from fallguard.eval.hazards import map_from_truth
 from fallguard.frame import Frame
+from fallguard.fusion.fuse import box_overlap_min
 from fallguard.hazards.semantic_map import save_map
 from fallguard.hazards.types import Severity
 from fallguard.pipeline import DetectionResult, Pipeline, PipelineConfig, make_frame
@@ -35,15 +36,8 @@ def pipeline(paper_map: Path) -> Pipeline:
     return Pipeline(PipelineConfig(map_file=str(paper_map)))
 
 
-def _overlap_min(a, b) -> float:
-    w = min(a[2], b[2]) - max(a[0], b[0])
-    h = min(a[3], b[3]) - max(a[1], b[1])
-    small = min((a[2] - a[0]) * (a[3] - a[1]), (b[2] - b[0]) * (b[3] - b[1]))
-    return max(0.0, w) * max(0.0, h) / small
-
-
 def _hazard_of(result: DetectionResult, truth_box) -> list:
-    return [h for h in result.hazards if _overlap_min(h.bbox_px, truth_box) >= 0.5]
+    return [h for h in result.hazards if box_overlap_min(h.bbox_px, truth_box) >= 0.5]
 
 
 def test_paper_scene_acceptance(paper, pipeline: Pipeline) -> None:

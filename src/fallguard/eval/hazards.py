@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 
 from fallguard.errors import InputError
+from fallguard.fusion.fuse import box_overlap_min
 from fallguard.hazards.semantic_map import SemanticMap, map_from_boxes
 from fallguard.hazards.types import Severity
 
@@ -119,14 +120,6 @@ def truth_things(truth: Any, min_visible_px: int, max_range_m: float) -> list[Tr
     return out
 
 
-def _overlap_min(a, b) -> float:
-    w = min(a[2], b[2]) - max(a[0], b[0])
-    h = min(a[3], b[3]) - max(a[1], b[1])
-    inter = max(0.0, w) * max(0.0, h)
-    small = min((a[2] - a[0]) * (a[3] - a[1]), (b[2] - b[0]) * (b[3] - b[1]))
-    return inter / small if small > 0 else 0.0
-
-
 @dataclass
 class FrameHazardScore:
     frame_id: str
@@ -146,7 +139,7 @@ def score_hazards(frame_id: str, result: Any, things: list[TruthThing]) -> Frame
     pairs = []
     for i, h in enumerate(result.hazards):
         for j, t in enumerate(things):
-            ov = _overlap_min(h.bbox_px, t.bbox_px)
+            ov = box_overlap_min(h.bbox_px, t.bbox_px)
             if ov >= MATCH_OVERLAP:
                 pairs.append((ov, i, j))
     pairs.sort(reverse=True)
@@ -265,8 +258,8 @@ def detector_box_errors(result: Any, truth: Any) -> list[tuple[str, str, float]]
         method = h.extra.get("localization")
         if pos is None or method is None or not objects:
             continue
-        best = max(objects, key=lambda i: _overlap_min(h.bbox_px, i.bbox_px))
-        if _overlap_min(h.bbox_px, best.bbox_px) < MATCH_OVERLAP:
+        best = max(objects, key=lambda i: box_overlap_min(h.bbox_px, i.bbox_px))
+        if box_overlap_min(h.bbox_px, best.bbox_px) < MATCH_OVERLAP:
             continue
         b = _bin(float(np.linalg.norm(best.visible_centroid_camera_m)))
         if b is None:

@@ -26,6 +26,10 @@ from scipy import ndimage
 
 from fallguard.errors import InputError
 
+# map_server's defaults when a map YAML leaves the thresholds out (occupancy probability).
+MAP_SERVER_OCCUPIED_THRESH = 0.65
+MAP_SERVER_FREE_THRESH = 0.196
+
 FREE, UNKNOWN, OCCUPIED = 0, 1, 2
 
 
@@ -191,8 +195,8 @@ def load_map(path: str | Path) -> SemanticMap:
         resolution = float(meta["resolution"])
         origin = [float(v) for v in meta["origin"]]
         negate = bool(int(meta.get("negate", 0)))
-        occupied_thresh = float(meta.get("occupied_thresh", 0.65))
-        free_thresh = float(meta.get("free_thresh", 0.196))
+        occupied_thresh = float(meta.get("occupied_thresh", MAP_SERVER_OCCUPIED_THRESH))
+        free_thresh = float(meta.get("free_thresh", MAP_SERVER_FREE_THRESH))
     except (TypeError, ValueError) as exc:
         raise InputError(path, f"bad map field: {exc}") from None
     if not resolution > 0:
@@ -229,8 +233,8 @@ def save_map(
         "resolution": float(semantic_map.resolution_m),
         "origin": [float(v) for v in (*semantic_map.origin_xy_m, semantic_map.origin_yaw_rad)],
         "negate": 0,
-        "occupied_thresh": 0.65,
-        "free_thresh": 0.196,
+        "occupied_thresh": MAP_SERVER_OCCUPIED_THRESH,
+        "free_thresh": MAP_SERVER_FREE_THRESH,
         "mode": "trinary",
     }
     yaml_path.write_text(yaml.safe_dump(meta, sort_keys=False))

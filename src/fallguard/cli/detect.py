@@ -138,7 +138,9 @@ def _pair_frame(args: argparse.Namespace):
     depth = read_depth_png(args.depth, scale) if args.depth else None
     pose = read_pose_json(Path(args.pose)) if args.pose else None
     name = Path(args.color).stem.removesuffix("_color")
-    return make_frame(color, depth, cam.intrinsics, pose, frame_id=name, source=args.color)
+    return make_frame(
+        color, depth, cam.intrinsics, pose, frame_id=name, source=args.depth or args.color
+    )
 
 
 def _outputs(path: str | None, n_frames_hint: int, frame_id: str, suffix: str) -> Path | None:

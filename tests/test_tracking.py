@@ -206,7 +206,11 @@ def test_tentative_track_expires_but_confirmed_one_stays():
     hm.update([hazard()], frame_from(t_s=0.0))  # one-off detection
     away = head_camera_pose(1.2, 35.0, yaw_deg=180.0)
     assert hm.update([], frame_from(away, t_s=4.0)).events == []
-    res = hm.update([], frame_from(away, t_s=6.0))
+    # Out of view it is kept, however long ...
+    assert hm.update([], frame_from(away, t_s=60.0)).events == []
+    assert len(hm.tracks) == 1
+    # ... and dropped once its place is in view again without it.
+    res = hm.update([], frame_from(t_s=61.0))
     assert kinds(res.events) == ["cleared"] and res.events[0].reason.startswith("tentative")
 
 

@@ -70,7 +70,8 @@ class HazardMapConfig:
     floor_tolerance_m: float = 0.05
     #: World z of the floor, used when a frame has no fitted floor plane (None: not known).
     floor_z_world_m: float | None = 0.0
-    #: An unconfirmed track not detected for this long is dropped (a one-off false positive).
+    #: An unconfirmed track not detected for this long is dropped (a one-off false positive)
+    #: once its place is in view again; out of view it is kept.
     tentative_timeout_s: float = 30.0
     #: The position is the mean of at most this many latest detections (lets it settle).
     position_window: int = 20
@@ -284,7 +285,12 @@ class HazardMap:
                 # an empty place after all; counting starts again.
                 st.track.empty_count = 0
                 changed.add(tid)
-            elif not st.track.confirmed and t_s - st.track.last_seen_s > cfg.tentative_timeout_s:
+            if (
+                tid in self._tracks
+                and not st.track.confirmed
+                and view not in (View.OUT_OF_VIEW, View.NO_POSE)  # out of view: kept
+                and t_s - st.track.last_seen_s > cfg.tentative_timeout_s
+            ):
                 cleared.append(self._clear(tid, t_s, frame_id, events, "tentative, not seen again"))
         if self.store is not None and (changed or events):
             live = [self._tracks[t].track for t in sorted(changed) if t in self._tracks]

@@ -16,6 +16,7 @@ from fallguard.depth.naming import (
 )
 from fallguard.depth.types import DepthObject
 from fallguard.fusion.fuse import FusionConfig, box_iou, box_overlap_min, fuse
+from fallguard.models.labels import coco_names
 from fallguard.models.types import Classification, Detection2D
 from fallguard.rgb.localize import LocalizedDetection
 
@@ -101,18 +102,23 @@ def test_no_classifier_leaves_objects_unnamed() -> None:
     assert named[0].label == "unknown object" and named[0].note == "no classifier"
 
 
-def _loc(box, pos, name="cat", score=0.8) -> LocalizedDetection:
-    det = Detection2D(box, 15 if name == "cat" else 73, name, score)
+COCO_IDS = {name: i for i, name in enumerate(coco_names())}
+
+
+def _loc(
+    box, pos, name="cat", score=0.8, top=0.25, size=(0.3, 0.25, 0.1), n_points=100
+) -> LocalizedDetection:
+    det = Detection2D(tuple(map(float, box)), COCO_IDS[name], name, score)
     return LocalizedDetection(
         det,
         None if pos is None else np.asarray(pos, dtype=np.float64),
         None,
         "histogram",
-        100,
+        n_points,
         False,
         bottom_height_m=0.0,
-        top_height_m=0.25,
-        size_m=np.array([0.3, 0.25, 0.1]),
+        top_height_m=top,
+        size_m=np.array(size),
     )
 
 
@@ -199,16 +205,8 @@ def test_cross_class_duplicates_are_reduced_to_the_best() -> None:
 
 def test_big_object_absorbs_far_pieces_but_a_nearer_detection_wins() -> None:
     # A chair 1 m tall at 2.2 m: its wheels are 0.5 m from the box-centre point.
-    chair = LocalizedDetection(
-        Detection2D((100.0, 100.0, 340.0, 440.0), 56, "chair", 0.8),
-        np.array([0.0, 0.0, 2.2]),
-        None,
-        "double_threshold",
-        5000,
-        False,
-        top_height_m=0.9,  # its depth segment (seat and back) reaches 0.9 m
-        size_m=np.array([0.6, 1.0, 0.3]),
-    )
+    # its depth segment (seat and back) reaches 0.9 m
+    chair = _loc((100, 100, 340, 440), [0.0, 0.0, 2.2], "chair", 0.8, 0.9, (0.6, 1.0, 0.3), 5000)
     wheels = _named(_obj((120, 380, 320, 440), [0.0, 0.45, 2.4], oid=1), [])
     big = FusionConfig()  # furniture is an extent category by default
     assert len(fuse([chair], [wheels], FusionConfig(extent_categories=()))) == 2  # 0.49 > 0.35
@@ -244,14 +242,8 @@ def test_size_vetoes_big_only_categories() -> None:
 
 def test_small_piece_in_an_image_filling_box_stays_apart() -> None:
     # A wrong "diningtable" box over the whole floor must not swallow the cat inside it.
-    table = LocalizedDetection(
-        Detection2D((0.0, 40.0, 640.0, 480.0), 60, "diningtable", 0.44),
-        np.array([0.0, 0.3, 1.5]),
-        None,
-        "double_threshold",
-        9000,
-        False,
-        size_m=np.array([1.8, 1.2, 0.4]),
+    table = _loc(
+        (0, 40, 640, 480), [0.0, 0.3, 1.5], "diningtable", 0.44, float("nan"), (1.8, 1.2, 0.4), 9000
     )
     cat_piece = _named(_obj((111, 130, 270, 242), [-0.1, 0.3, 1.6]), [TABBY])  # 6 % of the box
     fused = fuse([table], [cat_piece])

@@ -137,3 +137,12 @@ def test_tum_missing_image_is_skippable(tmp_path):
     frames = list(src.iter_frames(skip_bad=True))
     assert len(frames) == 4 and len(src.errors) == 1
     assert "1.030000.png: depth image not found" in str(src.errors[0])
+
+
+def test_tum_folder_missing_depth_list_names_it(tmp_path):
+    from fallguard.errors import InputError
+    from fallguard.io import open_source
+
+    (tmp_path / "rgb.txt").write_text("# color images\n1.0 rgb/1.0.png\n")
+    with pytest.raises(InputError, match=r"depth\.txt: missing: a TUM sequence needs it"):
+        open_source(tmp_path)

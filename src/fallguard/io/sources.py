@@ -82,6 +82,9 @@ def open_source(
     if path.is_dir():
         if is_tum_folder(path):
             return TumSource(path, camera, depth_scale_m, tum_options)
+        for have, need in (("rgb.txt", "depth.txt"), ("depth.txt", "rgb.txt")):
+            if (path / have).is_file() and not (path / need).is_file():
+                raise InputError(path / need, f"missing: a TUM sequence needs it beside {have}")
         entries = list(path.iterdir())
         if not entries:
             raise InputError(path, "empty folder")

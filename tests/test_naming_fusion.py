@@ -106,7 +106,15 @@ COCO_IDS = {name: i for i, name in enumerate(coco_names())}
 
 
 def _loc(
-    box, pos, name="cat", score=0.8, top=0.25, size=(0.3, 0.25, 0.1), n_points=100
+    box,
+    pos,
+    name="cat",
+    score=0.8,
+    top=0.25,
+    size=(0.3, 0.25, 0.1),
+    n_points=100,
+    bottom=0.0,
+    **extra,
 ) -> LocalizedDetection:
     det = Detection2D(tuple(map(float, box)), COCO_IDS[name], name, score)
     return LocalizedDetection(
@@ -116,9 +124,10 @@ def _loc(
         "histogram",
         n_points,
         False,
-        bottom_height_m=0.0,
+        bottom_height_m=bottom,
         top_height_m=top,
         size_m=np.array(size),
+        **extra,
     )
 
 
@@ -296,17 +305,17 @@ def test_a_chair_cut_into_pieces_is_one_object_standing_on_the_floor() -> None:
 
     # Camera 1 m above the floor looking ahead (floor normal = camera -y, y = 1 on it).
     floor = FloorPlane(True, np.array([0.0, -1.0, 0.0]), 1.0)
-    chair = LocalizedDetection(
-        Detection2D((100.0, 100.0, 340.0, 470.0), 56, "chair", 0.8),
-        np.array([0.0, 0.3, 2.0]),
-        None,
-        "double_threshold",
+    # The segment (seat and back) reaches 0.45-0.9 m; the box's bottom rows meet the floor.
+    chair = _loc(
+        (100, 100, 340, 470),
+        [0.0, 0.3, 2.0],
+        "chair",
+        0.8,
+        0.9,
+        (0.9, 1.4, 0.3),
         5000,
-        False,
-        bottom_height_m=0.45,
-        top_height_m=0.9,  # the segment: seat and back
-        size_m=np.array([0.9, 1.4, 0.3]),
-        support_height_m=0.01,  # the box's bottom rows meet the floor
+        bottom=0.45,
+        support_height_m=0.01,
     )
     seat = _piece(
         (130, 200, 310, 300),
@@ -353,16 +362,8 @@ def test_rules_a_chair_seen_by_its_seat_stands_on_the_floor() -> None:
     from fallguard.hazards.rules import RuleContext, RulesConfig, judge
 
     cfg, ctx = RulesConfig.default_file(), RuleContext(has_floor=True)
-    chair = LocalizedDetection(
-        Detection2D((100.0, 100.0, 340.0, 470.0), 56, "chair", 0.8),
-        np.array([0.0, 0.3, 2.0]),
-        None,
-        "double_threshold",
-        5000,
-        False,
-        bottom_height_m=0.5,
-        top_height_m=0.9,
-        size_m=np.array([0.9, 1.4, 0.3]),
+    chair = _loc(
+        (100, 100, 340, 470), [0.0, 0.3, 2.0], "chair", 0.8, 0.9, (0.9, 1.4, 0.3), 5000, bottom=0.5
     )
     seat = _piece((130, 200, 310, 300), [0.0, 0.5, 2.0], 0.5, 0.9, 1, 8000)
 

@@ -93,6 +93,37 @@ def test_letterbox_and_plain_mappings_invert() -> None:
     np.testing.assert_allclose(m.to_source(np.array([[-10, 0, 500, 500]])), [[0, 0, 640, 480]])
 
 
+@pytest.mark.parametrize(
+    ("shape_hw", "size_hw"),
+    [
+        ((480, 640), (416, 416)),
+        ((720, 1280), (608, 608)),
+        ((501, 333), (416, 416)),
+        ((7, 9), (32, 64)),
+    ],
+)
+def test_letterbox_is_the_resized_image_pasted_on_the_pad_colour(
+    shape_hw: tuple[int, int], size_hw: tuple[int, int]
+) -> None:
+    import cv2
+
+    rng = np.random.default_rng(3)
+    img = rng.integers(0, 256, (*shape_hw, 3), dtype=np.uint8)
+    pad = (124, 116, 104)
+    out, m = letterbox(img, size_hw, pad)
+    new_w, new_h = round(shape_hw[1] * m.scale_x), round(shape_hw[0] * m.scale_y)
+    x0, y0 = int(m.offset_x_px), int(m.offset_y_px)
+    expected = np.empty((*size_hw, 3), np.uint8)
+    expected[...] = pad
+    expected[y0 : y0 + new_h, x0 : x0 + new_w] = cv2.resize(
+        img, (new_w, new_h), interpolation=cv2.INTER_LINEAR
+    )
+    assert out.dtype == np.uint8 and out.flags.c_contiguous
+    np.testing.assert_array_equal(out, expected)
+    # The image is centred: the two pads of an axis differ by at most one pixel.
+    assert abs((size_hw[0] - new_h - y0) - y0) <= 1 and abs((size_hw[1] - new_w - x0) - x0) <= 1
+
+
 def test_label_files() -> None:
     names = coco_names()
     assert len(names) == 80 and names[0] == "person" and names[79] == "toothbrush"

@@ -62,7 +62,14 @@ def letterbox(
     new_w, new_h = round(w * scale), round(h * scale)
     resized = cv2.resize(image, (new_w, new_h), interpolation=cv2.INTER_LINEAR)
     pad_x, pad_y = (size_hw[1] - new_w) // 2, (size_hw[0] - new_h) // 2
-    out = np.empty((size_hw[0], size_hw[1], 3), dtype=image.dtype)
-    out[...] = np.asarray(pad_value, dtype=image.dtype)
-    out[pad_y : pad_y + new_h, pad_x : pad_x + new_w] = resized
+    # One C++ pass (a numpy fill of the whole canvas and a copy cost about 4x more).
+    out = cv2.copyMakeBorder(
+        resized,
+        pad_y,
+        size_hw[0] - new_h - pad_y,
+        pad_x,
+        size_hw[1] - new_w - pad_x,
+        cv2.BORDER_CONSTANT,
+        value=tuple(float(v) for v in pad_value),
+    )
     return out, BoxMapping(new_w / w, new_h / h, float(pad_x), float(pad_y), w, h)

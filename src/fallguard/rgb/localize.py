@@ -413,10 +413,11 @@ def _localize_in_depth(
         )
         h = floor.height_above_m(pts)
         q = config.height_quantile
-        bottom, top = float(np.quantile(h, q)), float(np.quantile(h, 1.0 - q))
+        bottom, top = (float(v) for v in np.quantile(h, [q, 1.0 - q]))
         support = support_height(detection.box_px, depth_m, intrinsics, floor, config)
     sel = box.values_m[selected]
-    spread = float(np.quantile(sel, 0.95) - np.quantile(sel, 0.05))
+    lo, hi = np.quantile(sel, [0.05, 0.95])
+    spread = float(hi - lo)
     width, height = _box_sides_m(detection.box_px, z, intrinsics)
     return LocalizedDetection(
         detection=detection,

@@ -82,6 +82,37 @@ def test_a_marked_size_change_is_classified_again(size_m: float, reused: bool) -
     assert _frame(cache, [_obj([0.0, 0.0, 1.0], size_m)]) == [reused]
 
 
+@pytest.mark.parametrize(
+    ("kept", "reuse"),
+    [
+        # Classified at 0.3 and 1.1 m with the same name: later views at either size (or
+        # within 1.5x of one) reuse it; 0.65 m is within neither.
+        (4, [False, False, True, True, True, False]),
+        (1, [False] * 6),  # only the last size counts: each view is 1.5x from the last
+    ],
+)
+def test_a_size_flipping_between_named_views_reuses_the_name(kept: int, reuse: list[bool]) -> None:
+    cache = NameCache(
+        NamingConfig(track_confirm_frames=2, track_max_size_change=1.5, track_sizes_kept=kept)
+    )
+    sizes = [0.3, 1.1, 0.3, 1.0, 0.42, 0.65]
+    got = [_frame(cache, [_obj([0.0, 0.0, 1.0], size)])[0] for size in sizes]
+    assert got == reuse
+    thing = next(iter(cache.things.values()))
+    assert thing.sizes_m == ([0.3, 1.1, 0.65] if kept == 4 else [0.65])
+
+
+def test_the_sizes_a_thing_was_named_at_restart_when_its_name_changes() -> None:
+    cache = NameCache(NamingConfig(track_confirm_frames=1, track_sizes_kept=4))
+    _frame(cache, [_obj([0.0, 0.0, 1.0], 0.3)], labels_now=SHOE)
+    _frame(cache, [_obj([0.0, 0.0, 1.0], 1.0)], labels_now=SHOE)
+    _frame(cache, [_obj([0.0, 0.0, 1.0], 2.0)], labels_now=CAT)  # 2x: classified, now a cat
+    thing = next(iter(cache.things.values()))
+    assert thing.name == "tabby" and thing.sizes_m == [2.0]
+    # The shoe's sizes went with its name: 0.3 m is classified again.
+    assert _frame(cache, [_obj([0.0, 0.0, 1.0], 0.3)], labels_now=CAT) == [False]
+
+
 def test_names_are_rechecked_at_the_slow_rate_and_zero_turns_reuse_off() -> None:
     cache = NameCache(NamingConfig(track_confirm_frames=1, track_recheck_frames=3))
     reuse = [_frame(cache, [_obj([0.0, 0.0, 1.0])])[0] for _ in range(8)]

@@ -10,10 +10,13 @@ and the classifier's top-k labels. Per frame:
 2. A matched object reuses the thing's labels (no classifier run) when the thing is
    confirmed (its last ``track_confirm_frames`` classifications chose the same name, an
    unsure one included: a thing the classifier names differently from view to view is
-   classified in every frame, as without the cache), its size did not change
-   by more than the factor ``track_max_size_change`` (a thing seen whole after being
-   half hidden, or two things merged), and it was classified less than
-   ``track_recheck_frames`` frames ago (a slow re-check). Otherwise it is classified.
+   classified in every frame, as without the cache), its size is within the factor
+   ``track_max_size_change`` of a size at which it was classified with that name (one of
+   the last ``track_sizes_kept``: a thing seen whole after being half hidden, or two
+   things merged, is classified again; one whose measured size flips between views it
+   was named in at both, such as a cord seen whole or in part, is not), and it was
+   classified less than ``track_recheck_frames`` frames ago (a slow re-check).
+   Otherwise it is classified.
 3. :meth:`NameCache.update` records this frame's labels and positions; things not seen for
    ``track_forget_frames`` frames are forgotten.
 
@@ -50,6 +53,9 @@ class NamedThing:
         Mean world position of its depth objects' centroids, metres.
     size_m : float
         Largest extent when it was last classified, metres.
+    sizes_m : list of float
+        Largest extents (metres) of its last classifications that chose ``name`` (at most
+        ``NamingConfig.track_sizes_kept``; the latest last): the sizes it was named at.
     labels : list of Classification
         The classifier's top-k of its last classification.
     classified_frames : int
@@ -70,6 +76,7 @@ class NamedThing:
     name: str = ""
     classified_at: int = 0
     last_seen: int = 0
+    sizes_m: list[float] = field(default_factory=list)
     _positions: list[np.ndarray] = field(default_factory=list, repr=False)
 
 
@@ -121,6 +128,7 @@ class NameCache:
                 {
                     "thing_id": t.thing_id,
                     "size_m": float(t.size_m),
+                    "sizes_m": [float(v) for v in t.sizes_m],
                     "labels": [dataclasses.asdict(c) for c in t.labels],
                     "classified_frames": t.classified_frames,
                     "name": t.name,
@@ -149,6 +157,7 @@ class NameCache:
                 name=str(d["name"]),
                 classified_at=int(d["classified_at"]),
                 last_seen=int(d["last_seen"]),
+                sizes_m=[float(v) for v in d.get("sizes_m", [d["size_m"]])],
                 _positions=positions,
             )
             out.things[thing.thing_id] = thing
@@ -183,8 +192,9 @@ class NameCache:
             used.add(tid)
             thing = self.things[tid]
             size = _size_m(objects[i])
-            same_size = size is not None and (
-                max(size, thing.size_m) <= cfg.track_max_size_change * min(size, thing.size_m)
+            same_size = size is not None and any(
+                max(size, seen) <= cfg.track_max_size_change * min(size, seen)
+                for seen in thing.sizes_m
             )
             fresh = self.frame - thing.classified_at < cfg.track_recheck_frames
             confirmed = thing.classified_frames >= cfg.track_confirm_frames
@@ -214,9 +224,10 @@ class NameCache:
                     self._next_id += 1
                 if lab and size is not None:
                     name = self._name(lab, size)
-                    thing.classified_frames = (
-                        thing.classified_frames + 1 if name == thing.name else 1
-                    )
+                    same_name = name == thing.name
+                    thing.classified_frames = thing.classified_frames + 1 if same_name else 1
+                    kept = thing.sizes_m if same_name else []
+                    thing.sizes_m = [*kept, size][-max(1, self.config.track_sizes_kept) :]
                     thing.name = name
                     thing.labels = list(lab)
                     thing.size_m = size

@@ -55,8 +55,12 @@ class NamingConfig:
         In sequences (:class:`fallguard.naming.cache.NameCache`): largest world distance
         between a depth object's centroid and a named thing whose labels it may reuse.
     track_max_size_change : float
-        A thing is classified again when its largest extent grew or shrank by more than
-        this factor since its last classification.
+        A thing is classified again when its largest extent differs by more than this
+        factor from every size it was named at (``track_sizes_kept``).
+    track_sizes_kept : int
+        The sizes of a thing's last classifications with the same name that a reuse may
+        match (a piece whose measured size flips between views, such as a cord seen
+        whole or in part, is then not classified in every frame); 1: only the last.
     track_confirm_frames : int
         A thing's labels are reused only after this many consecutive classifications
         chose the same name for it.
@@ -82,6 +86,7 @@ class NamingConfig:
     min_category_probability: float = 0.5
     track_match_radius_m: float = 0.25
     track_max_size_change: float = 1.5
+    track_sizes_kept: int = 4
     track_confirm_frames: int = 2
     track_recheck_frames: int = 30
     track_forget_frames: int = 30

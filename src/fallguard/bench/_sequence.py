@@ -60,7 +60,8 @@ def write_recording(kind: str, n_frames: int, path: Path) -> Path:
 def run_times_ms(bag: Path, pipeline_config: Any) -> dict[str, Any]:
     """`bag` through the loop of ``fallguard run`` (source, ``Pipeline.process`` with the
     run's name cache, hazard map, JSON document): per-frame pipeline times (ms), names
-    reused, and the loop's CPU time per frame (ms)."""
+    reused, the loop's CPU time per frame (ms) and each stage's median time (ms, the keys
+    of ``DetectionResult.timings_ms``)."""
     from fallguard.io.rosbag import RosbagSource
     from fallguard.naming.cache import NameCache
     from fallguard.pipeline import Pipeline
@@ -70,6 +71,7 @@ def run_times_ms(bag: Path, pipeline_config: Any) -> dict[str, Any]:
     names = NameCache(pipeline_config.naming)
     hazard_map = HazardMap()
     totals, classified, reused = [], [], 0
+    stages: dict[str, list[float]] = {}
     c0 = time.process_time()
     for frame in RosbagSource(bag).iter_frames(skip_bad=True):
         result = pipeline.process(frame, names=names)
@@ -77,6 +79,8 @@ def run_times_ms(bag: Path, pipeline_config: Any) -> dict[str, Any]:
         doc = result.to_json()
         totals.append(float(doc["timings_ms"]["total"]))
         classified.append(float(doc["timings_ms"].get("classification", 0.0)))
+        for stage, ms in doc["timings_ms"].items():
+            stages.setdefault(stage, []).append(float(ms))
         reused += len(result.names_from_things())
     cpu_ms = (time.process_time() - c0) * 1e3
     return {
@@ -84,6 +88,7 @@ def run_times_ms(bag: Path, pipeline_config: Any) -> dict[str, Any]:
         "classification_ms": classified,
         "names_reused": reused,
         "cpu_ms_per_frame": cpu_ms / max(1, len(totals)),
+        "stage_medians_ms": {k: statistics.median(v) for k, v in stages.items()},
     }
 
 

@@ -115,6 +115,13 @@ def _settings(threads: int) -> list[tuple[str, Any]]:
         ("parallel, classify while detecting", replace(base, classify_while_detecting=True)),
         ("parallel, 1-thread detector", replace(base, detector_threads=1)),
         ("parallel, 1-thread classifier", replace(base, classifier_threads=1)),
+        # Each model on one core: less CPU per forward pass (no thread hand-offs), and
+        # classifying while detecting puts the classifier on the core the depth path frees.
+        ("parallel, 1-thread models", replace(base, detector_threads=1, classifier_threads=1)),
+        (
+            "parallel, classify while detecting, 1-thread models",
+            replace(base, classify_while_detecting=True, detector_threads=1, classifier_threads=1),
+        ),
     ]
     for field, filename, what in (
         ("detector_precision", "nanodet.onnx", "INT8 detector"),
@@ -295,6 +302,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                 statistics.median(figures["classification_ms"]), 1
             )
             results.append(row)
+            stage_medians[what] = {k: round(v, 2) for k, v in figures["stage_medians_ms"].items()}
     extra["load_average_1min_end"] = _load()
     return report(
         "pipeline",

@@ -8,6 +8,7 @@ from scipy import ndimage
 
 from fallguard.depth.clean import _grow_ramp
 from fallguard.depth.obstacles import _upsample_nearest
+from fallguard.depth.segment import _valid_fraction
 
 
 def _grow_ramp_reference(near, holes, gaps, heights, tol, limit):
@@ -28,7 +29,7 @@ def _grow_ramp_reference(near, holes, gaps, heights, tol, limit):
     return near & ~open_near
 
 
-def _ramp_case(seed: int, gap_frac: float):
+def _ramp_case(seed: int, gap_frac: float, confined: bool = False):
     rng = np.random.default_rng(seed)
     rows, cols = (int(x) for x in rng.integers(6, 50, 2))
     holes = np.zeros((rows, cols), dtype=bool)
@@ -36,6 +37,15 @@ def _ramp_case(seed: int, gap_frac: float):
     holes |= rng.random((rows, cols)) < 0.02
     gaps = (rng.random((rows, cols)) < gap_frac) & ~holes
     near = (rng.random((rows, cols)) < 0.8) & ~holes & ~gaps
+    if confined:
+        # Cells that may be reached only in a box (the growth runs on it): holes and
+        # heights outside it, some touching it, must not change the result.
+        r0, c0 = int(rng.integers(0, rows // 2)), int(rng.integers(0, cols // 2))
+        r1, c1 = int(rng.integers(r0 + 1, rows + 1)), int(rng.integers(c0 + 1, cols + 1))
+        inside = np.zeros((rows, cols), dtype=bool)
+        inside[r0:r1, c0:c1] = True
+        near &= inside
+        gaps &= inside
     # A floor that falls away from the band on the left, with noise and invalid cells.
     slope = float(rng.uniform(0.0, 0.004))
     heights = rng.uniform(0.0, 0.03, (rows, cols)) - slope * np.arange(cols)[None, :]
@@ -45,10 +55,13 @@ def _ramp_case(seed: int, gap_frac: float):
     return near, holes, gaps, heights, tol, int(rng.integers(1, 40))
 
 
+@pytest.mark.parametrize("confined", [False, True])
 @pytest.mark.parametrize("gap_frac", [0.0, 0.05, 0.2])
 @pytest.mark.parametrize("seed", range(12))
-def test_grow_ramp_matches_the_stepwise_reference(seed: int, gap_frac: float) -> None:
-    near, holes, gaps, heights, tol, limit = _ramp_case(seed, gap_frac)
+def test_grow_ramp_matches_the_stepwise_reference(
+    seed: int, gap_frac: float, confined: bool
+) -> None:
+    near, holes, gaps, heights, tol, limit = _ramp_case(seed, gap_frac, confined)
     want = _grow_ramp_reference(near, holes, gaps, heights, tol, limit)
     got = _grow_ramp(near, holes, gaps, heights, tol, limit)
     assert np.array_equal(got, want)
@@ -82,3 +95,16 @@ def test_upsample_nearest_repeats_each_cell(dtype, stride: int, extra: tuple[int
     got = _upsample_nearest(grid, stride, shape)
     assert got.dtype == dtype and np.array_equal(got, want)
     assert not np.shares_memory(got, grid)
+
+
+@pytest.mark.parametrize("stride", [2, 3, 4, 16])
+def test_valid_fraction_is_the_block_mean_of_the_flags(stride: int) -> None:
+    rng = np.random.default_rng(stride)
+    valid = rng.random((stride * 7, stride * 11)) < 0.6
+    valid[:stride, :stride] = True  # a full block
+    valid[-stride:, -stride:] = False  # an empty one
+    want = valid.reshape(7, stride, 11, stride).mean(axis=(1, 3)).astype(np.float32)
+    got = _valid_fraction(valid.view(np.uint8), stride)
+    assert got.dtype == np.float32
+    assert np.array_equal(got, want)
+    assert got[0, 0] == 1.0 and got[-1, -1] == 0.0

@@ -104,15 +104,26 @@ def _grow_ramp(
     At most ``limit`` steps; all (h, w) arrays, heights float32. Beyond the grid there is
     no height (OpenCV's default border for a dilation is the lowest finite float, which
     a gap on the border would cross, and be used up without a height to carry)."""
+    out: np.ndarray = near.copy()  # cells of near in holes count as reached
+    # Only the cells that may be reached change, and only their 8-neighbours are read:
+    # the growth runs on their bounding box with one cell around it (each step costs a
+    # few passes over it, and a ramp takes tens of steps).
+    box = _bounding_box((near | gaps) & ~holes, pad=1)
+    if box is None:
+        return out
+    holes, near, gaps = holes[box], near[box], gaps[box]
+    floor_m = np.asarray(heights_m - tol_m, dtype=np.float32)[box]
+    heights_m = np.ascontiguousarray(heights_m[box], dtype=np.float32)
     kernel = np.ones((3, 3), np.uint8)
     # Holes have no height: anything next to them may start a ramp.
     h = np.where(holes, np.float32(np.inf), np.float32(-np.inf)).astype(np.float32)
-    floor_m = heights_m - tol_m
-    # The cells not reached yet, as OpenCV's 0 / 255 masks updated in place: each step
-    # costs a few passes over the grid and no fancy indexing (a ramp takes tens of steps).
-    not_holes = (~holes).view(np.uint8)
-    open_near = cv2.bitwise_and(near.view(np.uint8), not_holes) * np.uint8(255)
-    open_gaps = cv2.bitwise_and(gaps.view(np.uint8), not_holes) * np.uint8(255)
+    # The cells not reached yet, as OpenCV's 0 / 255 masks updated in place (no fancy
+    # indexing in the steps).
+    not_holes = np.ascontiguousarray(~holes).view(np.uint8)
+    open_near = cv2.bitwise_and(np.ascontiguousarray(near).view(np.uint8), not_holes)
+    open_near *= np.uint8(255)
+    open_gaps = cv2.bitwise_and(np.ascontiguousarray(gaps).view(np.uint8), not_holes)
+    open_gaps *= np.uint8(255)
     any_gaps = cv2.countNonZero(open_gaps) > 0  # stereo frames rarely have small gaps
     top = np.empty_like(h)
     new = np.empty_like(open_near)
@@ -135,8 +146,20 @@ def _grow_ramp(
         if any_cross:
             cv2.bitwise_xor(open_gaps, cross, dst=open_gaps)
             cv2.copyTo(top, cross, h)
-    out: np.ndarray = near & (open_near == 0)
+    out[box] &= open_near == 0
     return out
+
+
+def _bounding_box(mask: np.ndarray, pad: int) -> tuple[slice, slice] | None:
+    """Rows and columns of the box of the True cells of ``mask`` (h, w) bool, grown by
+    ``pad`` cells and cut to the grid; None when none is True."""
+    rows = np.flatnonzero(mask.any(axis=1))
+    if len(rows) == 0:
+        return None
+    cols = np.flatnonzero(mask.any(axis=0))
+    r0, r1 = max(0, int(rows[0]) - pad), min(mask.shape[0], int(rows[-1]) + 1 + pad)
+    c0, c1 = max(0, int(cols[0]) - pad), min(mask.shape[1], int(cols[-1]) + 1 + pad)
+    return slice(r0, r1), slice(c0, c1)
 
 
 def hole_ramp_cells(

@@ -528,8 +528,12 @@ def _measure_objects(
     basis = floor_basis(floor.normal_camera)
     objects: list[DepthObject] = []
     oversized: list[int] = []
+    # A region's pixels are a subset of its cells' s x s blocks: one with fewer than
+    # min_object_points pixels in its blocks is no object, without a look at full resolution.
+    s = config.grid_stride_px or 1
+    cells = np.bincount(crop.grid_labels.ravel())
     for label, box_g in enumerate(ndimage.find_objects(crop.grid_labels), start=1):
-        if box_g is None:
+        if box_g is None or int(cells[label]) * s * s < config.min_object_points:
             continue
         pixels = _object_pixels(frame, valid, floor, crop, label, box_g, config)
         if pixels is None:

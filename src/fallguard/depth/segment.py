@@ -59,14 +59,9 @@ def block_mean_depth(
     z = scratch("block_z", d.shape, np.float32)
     z.fill(0.0)
     cv2.copyTo(d, v8, z)
-    # OpenCV's area resize is the block mean. Of uint8 flags worth a multiple of the block
-    # area it is an exact integer: the valid fraction, without a float copy of the flags.
-    area = s * s
-    weight = area * (255 // area)
-    flags = np.multiply(v8, np.uint8(weight), out=scratch("block_flags", d.shape, np.uint8))
+    # OpenCV's area resize is the block mean.
     zs = cv2.resize(z, (ww, hh), interpolation=cv2.INTER_AREA)
-    frac = cv2.resize(flags, (ww, hh), interpolation=cv2.INTER_AREA).astype(np.float32)
-    frac /= np.float32(weight)
+    frac = _valid_fraction(v8, s)
     # Block min and max: pairwise over the block's rows (contiguous), then its columns.
     # fmin skips NaN, so the minimum needs no patched copy.
     zmin = _block_reduce(np.fmin, np.fmin, d, s)
@@ -86,6 +81,23 @@ def block_mean_depth(
     enough = frac >= np.float32(0.5 - 1e-3 / (s * s))
     out[~enough] = np.nan
     return out, straddle & enough
+
+
+def _valid_fraction(valid_u8: np.ndarray, s: int) -> np.ndarray:
+    """Share of valid pixels in each ``s x s`` block of ``valid_u8`` (H, W) uint8 0 / 1
+    (H, W multiples of s); (H // s, W // s) float32, the count over ``s * s`` (exact).
+
+    The counts are uint8 sums over the block's rows, then its columns: a few passes over
+    bytes, cheaper than an area resize of the flags.
+    """
+    area = s * s
+    if area <= np.iinfo(np.uint8).max:
+        count = _block_reduce(cv2.add, np.add, valid_u8, s)
+    else:
+        count = _block_reduce(np.add, np.add, valid_u8.astype(np.int32), s)
+    frac: np.ndarray = count.astype(np.float32)
+    frac /= np.float32(area)
+    return frac
 
 
 # A binary elementwise operation of numpy or OpenCV (whose stubs return cv2.typing.MatLike).

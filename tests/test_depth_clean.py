@@ -8,7 +8,7 @@ from scipy import ndimage
 
 from fallguard.depth.clean import _grow_ramp
 from fallguard.depth.obstacles import _upsample_nearest
-from fallguard.depth.segment import _valid_fraction
+from fallguard.depth.segment import _valid_fraction, labelled_components
 
 
 def _grow_ramp_reference(near, holes, gaps, heights, tol, limit):
@@ -108,3 +108,29 @@ def test_valid_fraction_is_the_block_mean_of_the_flags(stride: int) -> None:
     assert got.dtype == np.float32
     assert np.array_equal(got, want)
     assert got[0, 0] == 1.0 and got[-1, -1] == 0.0
+
+
+@pytest.mark.parametrize("connectivity", [4, 8])
+@pytest.mark.parametrize("shape", [(7, 9), (40, 60), (2, 300)])
+@pytest.mark.parametrize("fill", [0.3, 0.6])
+def test_labelled_components_match_scipy(connectivity: int, shape, fill: float) -> None:
+    rng = np.random.default_rng(shape[0] * 100 + connectivity)
+    mask = rng.random(shape) < fill
+    labels, areas = labelled_components(mask.view(np.uint8), connectivity)
+    structure = ndimage.generate_binary_structure(2, 1 if connectivity == 4 else 2)
+    want, n = ndimage.label(mask, structure)
+    assert labels.dtype == np.uint16  # these grids cannot hold 65535 components
+    assert len(areas) == n + 1 and int(labels.max()) == n
+    # The same partition (numbering may differ): each label is one scipy label.
+    pairs = {(int(a), int(b)) for a, b in zip(labels.ravel(), want.ravel(), strict=True)}
+    assert len(pairs) == n + 1
+    assert np.array_equal(areas, np.bincount(labels.ravel().astype(np.intp), minlength=n + 1))
+    assert areas[0] == np.count_nonzero(~mask)
+
+
+def test_labelled_components_of_a_grid_too_large_for_16_bits() -> None:
+    mask = np.zeros((2, 140000), dtype=np.uint8)
+    mask[0, ::2] = 1  # 70000 isolated cells
+    labels, areas = labelled_components(mask, 4)
+    assert labels.dtype == np.int32
+    assert len(areas) == 70001 and np.all(areas[1:] == 1) and areas[0] == mask.size - 70000

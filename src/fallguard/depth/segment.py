@@ -443,6 +443,31 @@ def grow_regions_with_partial(
     return out, total, n
 
 
+def labelled_components(mask_u8: np.ndarray, connectivity: int) -> tuple[np.ndarray, np.ndarray]:
+    """Connected components of ``mask_u8`` (h, w) uint8 0 / 1 (``connectivity`` 4 or 8):
+    the labels (h, w), 0 for the background and 1..n-1 for the components, uint16 when
+    the grid cannot hold 65535 components (int32 else), and the pixels of each label
+    (n,) int64 (label 0: the background).
+
+    OpenCV's labelling without its statistics (their centroids cost several times the
+    labelling) and a histogram of the labels for the areas.
+    """
+    h, w = mask_u8.shape
+    # The most components a grid can hold: a checkerboard (4) or isolated pixels (8).
+    most = (h * w + 1) // 2 if connectivity == 4 else -(-h // 2) * -(-w // 2)
+    small = most < np.iinfo(np.uint16).max
+    ltype = cv2.CV_16U if small else cv2.CV_32S
+    n, labels = cv2.connectedComponents(mask_u8, connectivity=connectivity, ltype=ltype)
+    areas: np.ndarray
+    if small:
+        # Float bins of width 1 over [0, n): exact counts (a grid has far fewer than 2**24).
+        hist = cv2.calcHist([labels], [0], None, [n], [0, n])
+        areas = hist.ravel().astype(np.int64)
+    else:
+        areas = np.bincount(labels.ravel(), minlength=n)
+    return labels, areas
+
+
 def _seed_labels(nodes: np.ndarray, min_seed_px: int) -> tuple[np.ndarray, int]:
     """The 4-connected components of ``nodes`` (h, w) uint8 0/1 with ``min_seed_px``
     pixels or more, labelled 1..n (uint16, int32 from 65535 on; 0 elsewhere), and n.
@@ -450,9 +475,9 @@ def _seed_labels(nodes: np.ndarray, min_seed_px: int) -> tuple[np.ndarray, int]:
     Smaller components (strips cut off by edges) are not seeds: they join the region
     they continue, like the edge pixels.
     """
-    # The component sizes come with the labels (cheaper than counting them afterwards).
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(nodes, connectivity=4, ltype=cv2.CV_32S)
-    keep = stats[:, cv2.CC_STAT_AREA] >= min_seed_px
+    labels, areas = labelled_components(nodes, 4)
+    n = len(areas)
+    keep = areas >= min_seed_px
     keep[0] = False
     n_kept = int(keep.sum())
     remap = np.zeros(n, dtype=np.uint16 if n_kept < np.iinfo(np.uint16).max else np.int32)

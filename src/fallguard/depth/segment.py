@@ -26,7 +26,7 @@ from __future__ import annotations
 import functools
 import threading
 from collections.abc import Callable
-from typing import Any, cast
+from typing import Any
 
 import cv2
 import numpy as np
@@ -482,7 +482,7 @@ def _seed_labels(nodes: np.ndarray, min_seed_px: int) -> tuple[np.ndarray, int]:
     n_kept = int(keep.sum())
     remap = np.zeros(n, dtype=np.uint16 if n_kept < np.iinfo(np.uint16).max else np.int32)
     remap[keep] = np.arange(1, n_kept + 1)
-    return remap.take(cast(np.ndarray, labels)), n_kept  # take: cheaper than fancy indexing here
+    return remap.take(labels), n_kept  # take: cheaper than fancy indexing here
 
 
 def _join_nearest_seed(

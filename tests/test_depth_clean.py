@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from fallguard.depth.clean import _grow_ramp
-from fallguard.depth.obstacles import _upsample_nearest
+from fallguard.depth.clean import _grow_ramp, large_holes, speckles
+from fallguard.depth.config import DepthConfig
+from fallguard.depth.obstacles import _segmentation_box, _upsample_nearest
 from fallguard.depth.segment import _valid_fraction, labelled_components
 
 
@@ -134,3 +135,46 @@ def test_labelled_components_of_a_grid_too_large_for_16_bits() -> None:
     labels, areas = labelled_components(mask, 4)
     assert labels.dtype == np.int32
     assert len(areas) == 70001 and np.all(areas[1:] == 1) and areas[0] == mask.size - 70000
+
+
+def _component_sizes(mask: np.ndarray) -> np.ndarray:
+    """Each pixel's 8-connected component size in ``mask`` (0 outside it), by scipy."""
+    labels, _ = ndimage.label(mask, ndimage.generate_binary_structure(2, 2))
+    sizes = np.bincount(labels.ravel())
+    sizes[0] = 0
+    return sizes[labels]
+
+
+@pytest.mark.parametrize("blobs", [0.002, 0.005, 0.01])
+def test_speckles_and_large_holes_match_scipy(blobs: float) -> None:
+    rng = np.random.default_rng(int(blobs * 1000))
+    # Blobs of valid depth of many sizes, and single valid pixels scattered between them.
+    valid = ndimage.binary_dilation(rng.random((90, 160)) < blobs, iterations=4)
+    valid |= rng.random(valid.shape) < 0.01
+    config = DepthConfig(speckle_max_frac=0.004, hole_min_area_frac=0.01)
+    want_speckles = valid & (_component_sizes(valid) < config.speckle_max_frac * valid.size)
+    hole_sizes = _component_sizes(~valid)
+    want_holes = hole_sizes >= config.hole_min_area_frac * valid.size
+    assert want_speckles.any() and want_holes.any()  # the cases under test occur
+    assert np.array_equal(speckles(valid, config), want_speckles)
+    assert np.array_equal(large_holes(valid, config), want_holes)
+
+
+@pytest.mark.parametrize("min_cells", [1, 5, 30, 10_000])
+def test_segmentation_box_holds_the_large_clusters_with_the_margin(min_cells: int) -> None:
+    rng = np.random.default_rng(min_cells)
+    candidate = ndimage.binary_dilation(rng.random((120, 200)) < 0.004, iterations=2)
+    config = DepthConfig()
+    box = _segmentation_box(candidate, min_cells, config)
+    large = _component_sizes(candidate) >= min_cells
+    if not large.any():
+        assert box is None
+        return
+    reach = config.smooth_window_px + 2 * config.crease_step_px + 2
+    pad = reach + config.smooth_window_px + config.crease_step_px
+    rows, cols = np.flatnonzero(large.any(axis=1)), np.flatnonzero(large.any(axis=0))
+    want = (
+        slice(max(0, rows[0] - pad), min(candidate.shape[0], rows[-1] + 1 + pad)),
+        slice(max(0, cols[0] - pad), min(candidate.shape[1], cols[-1] + 1 + pad)),
+    )
+    assert box == want

@@ -23,6 +23,7 @@ import cv2
 import numpy as np
 
 from fallguard.depth.config import DepthConfig
+from fallguard.depth.segment import labelled_components
 from fallguard.frame import CameraIntrinsics
 
 
@@ -31,26 +32,24 @@ def speckles(valid: np.ndarray, config: DepthConfig) -> np.ndarray:
     grid and surrounded by invalid depth: stereo mismatches and ToF mixed pixels in a
     region without depth, never a surface standing on the floor (which stays connected
     to the floor's depth around it). ``valid`` (h, w) bool -> (h, w) bool."""
-    _, labels, stats, _ = cv2.connectedComponentsWithStats(valid.view(np.uint8), connectivity=8)
-    small = stats[:, cv2.CC_STAT_AREA] < config.speckle_max_frac * valid.size
+    labels, areas = labelled_components(valid.view(np.uint8), 8)
+    small = areas < config.speckle_max_frac * valid.size
     small[0] = False  # the invalid pixels
     if not small.any():
         return np.zeros(valid.shape, dtype=bool)
-    out: np.ndarray = small[labels]
+    out: np.ndarray = small.take(labels)
     return out
 
 
 def large_holes(valid: np.ndarray, config: DepthConfig) -> np.ndarray:
     """Invalid regions (8-connected) of at least ``hole_min_area_frac`` of the grid;
     ``valid`` (h, w) bool -> (h, w) bool."""
-    invalid = (~valid).view(np.uint8)
-    _, labels, stats, _ = cv2.connectedComponentsWithStats(invalid, connectivity=8)
-    min_area = config.hole_min_area_frac * valid.size
-    big = stats[:, cv2.CC_STAT_AREA] >= min_area
+    labels, areas = labelled_components((~valid).view(np.uint8), 8)
+    big = areas >= config.hole_min_area_frac * valid.size
     big[0] = False  # the valid pixels
-    if not big[1:].any():
+    if not big.any():
         return np.zeros(valid.shape, dtype=bool)
-    out: np.ndarray = big[labels]
+    out: np.ndarray = big.take(labels)
     return out
 
 

@@ -34,7 +34,12 @@ from fallguard.depth.noise import (
     prior_noise,
     with_noise,
 )
-from fallguard.depth.segment import block_mean_depth, grow_regions_with_partial, scratch
+from fallguard.depth.segment import (
+    block_mean_depth,
+    grow_regions_with_partial,
+    labelled_components,
+    scratch,
+)
 from fallguard.depth.sensors import resolve_sensor
 from fallguard.depth.types import DepthObject, FloorNoise, FloorPlane
 from fallguard.frame import CameraIntrinsics, Frame
@@ -249,23 +254,18 @@ def _segmentation_box(
     decides a pixel's edges (the stencils' reach) around every pixel that may join an
     object (within the join distance of a seed).
     """
-    # 16-bit labels are cheaper; a grid holds at most ceil(h/2) * ceil(w/2) separate
-    # 8-connected clusters.
-    max_clusters = -(-candidate.shape[0] // 2) * -(-candidate.shape[1] // 2)
-    ltype = cv2.CV_16U if max_clusters < 65535 else cv2.CV_32S
-    _, _, stats, _ = cv2.connectedComponentsWithStats(
-        candidate.view(np.uint8), connectivity=8, ltype=ltype
-    )
-    big = stats[1:][stats[1:, cv2.CC_STAT_AREA] >= min_grid_points]
-    if len(big) == 0:
+    labels, areas = labelled_components(candidate.view(np.uint8), 8)
+    big = areas >= min_grid_points
+    big[0] = False  # the non-candidates
+    if not big.any():
         return None
+    # The box of the kept clusters from their cells (OpenCV's statistics cost more).
+    kept = big.take(labels)
+    rows, cols = np.flatnonzero(kept.any(axis=1)), np.flatnonzero(kept.any(axis=0))
     reach = config.smooth_window_px + 2 * config.crease_step_px + 2
     pad = reach + config.smooth_window_px + config.crease_step_px
-    top, left = big[:, cv2.CC_STAT_TOP], big[:, cv2.CC_STAT_LEFT]
-    bottom = top + big[:, cv2.CC_STAT_HEIGHT]
-    right = left + big[:, cv2.CC_STAT_WIDTH]
-    r0, r1 = max(0, int(top.min()) - pad), min(candidate.shape[0], int(bottom.max()) + pad)
-    c0, c1 = max(0, int(left.min()) - pad), min(candidate.shape[1], int(right.max()) + pad)
+    r0, r1 = max(0, int(rows[0]) - pad), min(candidate.shape[0], int(rows[-1]) + 1 + pad)
+    c0, c1 = max(0, int(cols[0]) - pad), min(candidate.shape[1], int(cols[-1]) + 1 + pad)
     return slice(r0, r1), slice(c0, c1)
 
 

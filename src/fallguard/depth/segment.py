@@ -26,7 +26,7 @@ from __future__ import annotations
 import functools
 import threading
 from collections.abc import Callable
-from typing import Any, cast
+from typing import Any
 
 import cv2
 import numpy as np
@@ -59,14 +59,9 @@ def block_mean_depth(
     z = scratch("block_z", d.shape, np.float32)
     z.fill(0.0)
     cv2.copyTo(d, v8, z)
-    # OpenCV's area resize is the block mean. Of uint8 flags worth a multiple of the block
-    # area it is an exact integer: the valid fraction, without a float copy of the flags.
-    area = s * s
-    weight = area * (255 // area)
-    flags = np.multiply(v8, np.uint8(weight), out=scratch("block_flags", d.shape, np.uint8))
+    # OpenCV's area resize is the block mean.
     zs = cv2.resize(z, (ww, hh), interpolation=cv2.INTER_AREA)
-    frac = cv2.resize(flags, (ww, hh), interpolation=cv2.INTER_AREA).astype(np.float32)
-    frac /= np.float32(weight)
+    frac = _valid_fraction(v8, s)
     # Block min and max: pairwise over the block's rows (contiguous), then its columns.
     # fmin skips NaN, so the minimum needs no patched copy.
     zmin = _block_reduce(np.fmin, np.fmin, d, s)
@@ -86,6 +81,23 @@ def block_mean_depth(
     enough = frac >= np.float32(0.5 - 1e-3 / (s * s))
     out[~enough] = np.nan
     return out, straddle & enough
+
+
+def _valid_fraction(valid_u8: np.ndarray, s: int) -> np.ndarray:
+    """Share of valid pixels in each ``s x s`` block of ``valid_u8`` (H, W) uint8 0 / 1
+    (H, W multiples of s); (H // s, W // s) float32, the count over ``s * s`` (exact).
+
+    The counts are uint8 sums over the block's rows, then its columns: a few passes over
+    bytes, cheaper than an area resize of the flags.
+    """
+    area = s * s
+    if area <= np.iinfo(np.uint8).max:
+        count = _block_reduce(cv2.add, np.add, valid_u8, s)
+    else:
+        count = _block_reduce(np.add, np.add, valid_u8.astype(np.int32), s)
+    frac: np.ndarray = count.astype(np.float32)
+    frac /= np.float32(area)
+    return frac
 
 
 # A binary elementwise operation of numpy or OpenCV (whose stubs return cv2.typing.MatLike).
@@ -431,6 +443,31 @@ def grow_regions_with_partial(
     return out, total, n
 
 
+def labelled_components(mask_u8: np.ndarray, connectivity: int) -> tuple[np.ndarray, np.ndarray]:
+    """Connected components of ``mask_u8`` (h, w) uint8 0 / 1 (``connectivity`` 4 or 8):
+    the labels (h, w), 0 for the background and 1..n-1 for the components, uint16 when
+    the grid cannot hold 65535 components (int32 else), and the pixels of each label
+    (n,) int64 (label 0: the background).
+
+    OpenCV's labelling without its statistics (their centroids cost several times the
+    labelling) and a histogram of the labels for the areas.
+    """
+    h, w = mask_u8.shape
+    # The most components a grid can hold: a checkerboard (4) or isolated pixels (8).
+    most = (h * w + 1) // 2 if connectivity == 4 else -(-h // 2) * -(-w // 2)
+    small = most < np.iinfo(np.uint16).max
+    ltype = cv2.CV_16U if small else cv2.CV_32S
+    n, labels = cv2.connectedComponents(mask_u8, connectivity=connectivity, ltype=ltype)
+    areas: np.ndarray
+    if small:
+        # Float bins of width 1 over [0, n): exact counts (a grid has far fewer than 2**24).
+        hist = cv2.calcHist([labels], [0], None, [n], [0, n])
+        areas = hist.ravel().astype(np.int64)
+    else:
+        areas = np.bincount(labels.ravel(), minlength=n)
+    return labels, areas
+
+
 def _seed_labels(nodes: np.ndarray, min_seed_px: int) -> tuple[np.ndarray, int]:
     """The 4-connected components of ``nodes`` (h, w) uint8 0/1 with ``min_seed_px``
     pixels or more, labelled 1..n (uint16, int32 from 65535 on; 0 elsewhere), and n.
@@ -438,14 +475,14 @@ def _seed_labels(nodes: np.ndarray, min_seed_px: int) -> tuple[np.ndarray, int]:
     Smaller components (strips cut off by edges) are not seeds: they join the region
     they continue, like the edge pixels.
     """
-    # The component sizes come with the labels (cheaper than counting them afterwards).
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(nodes, connectivity=4, ltype=cv2.CV_32S)
-    keep = stats[:, cv2.CC_STAT_AREA] >= min_seed_px
+    labels, areas = labelled_components(nodes, 4)
+    n = len(areas)
+    keep = areas >= min_seed_px
     keep[0] = False
     n_kept = int(keep.sum())
     remap = np.zeros(n, dtype=np.uint16 if n_kept < np.iinfo(np.uint16).max else np.int32)
     remap[keep] = np.arange(1, n_kept + 1)
-    return remap.take(cast(np.ndarray, labels)), n_kept  # take: cheaper than fancy indexing here
+    return remap.take(labels), n_kept  # take: cheaper than fancy indexing here
 
 
 def _join_nearest_seed(

@@ -333,6 +333,8 @@ def test_a_lying_body_with_dark_trousers_is_one_candidate() -> None:
 class _CountingPose:
     """A pose model that scores every crop ``score`` and records the crops' shapes."""
 
+    input_size_px = 192
+
     def __init__(self, score: float) -> None:
         self.score = score
         self.crops: list[tuple[int, ...]] = []
@@ -357,20 +359,56 @@ def _frame_without_depth():
     return Frame(np.zeros((480, 640, 3), np.uint8), None, cam)
 
 
-def test_the_pose_model_runs_a_bounded_number_of_times_most_body_like_first() -> None:
+def _squat_candidates() -> list[PersonCandidate]:
     # Squat boxes (4 rotations each) of distinct heights; deviations out of list order.
-    cands = [
+    return [
         PersonCandidate((0.0, 0.0, 100.0, 100.0 + 10 * k), "depth", k, None, (k,), dev)
         for k, dev in enumerate([0.9, 0.1, 0.5])
     ]
+
+
+def test_the_pose_model_runs_a_bounded_number_of_times_most_body_like_first() -> None:
     pose = _CountingPose(0.1)  # nothing is a person: every rotation is tried
-    cfg = PersonConfig(max_pose_runs_per_frame=6)
-    assert find_people(_frame_without_depth(), _no_floor(), cands, pose, cfg) == []
+    cfg = PersonConfig(max_pose_runs_per_frame=6, pair_rotations=False)
+    assert find_people(_frame_without_depth(), _no_floor(), _squat_candidates(), pose, cfg) == []
     tall = [max(shape) for shape in pose.crops]
     assert len(tall) == 6
     # All four rotations of the most body-like (110 px, +10 % margin each side), then two
     # of the next (120 px); the least body-like (100 px) is not tried.
     assert tall[:4] == [132] * 4 and tall[4:] == [144] * 2
+
+
+def test_opposite_rotations_of_a_long_candidate_share_one_run() -> None:
+    # Long boxes (2 rotations each: 60 px wide, 200, 220, 240 px long), deviations out of
+    # list order; squat ones keep one run per rotation (the test above).
+    cands = [
+        PersonCandidate((0.0, 0.0, 60.0, 200.0 + 20 * k), "depth", k, None, (k,), dev)
+        for k, dev in enumerate([0.9, 0.1, 0.5])
+    ]
+    pose = _CountingPose(0.1)  # under pair_min_score: no rotation is run alone
+    cfg = PersonConfig(max_pose_runs_per_frame=2)
+    assert find_people(_frame_without_depth(), _no_floor(), cands, pose, cfg) == []
+    # One square per candidate, both crops side by side, as tall as the crop (+10 % each
+    # side): the most body-like (220 px long), then the next (240); not the least.
+    assert pose.crops == [(264, 264), (288, 288)]
+
+
+@pytest.mark.parametrize(
+    ("score", "runs", "found"),
+    [
+        (0.10, 1, False),  # under pair_min_score (0.15): neither way a person
+        (0.20, 2, False),  # unsure: the chosen rotation again alone, still under 0.3
+        (0.35, 1, True),  # a person from the pair alone
+    ],
+)
+def test_an_unsure_pair_is_run_again_alone(score, runs, found) -> None:
+    long = PersonCandidate((0.0, 0.0, 60.0, 200.0), "depth", 0, None, (0,), 0.1)
+    pose = _CountingPose(score)
+    people = find_people(_frame_without_depth(), _no_floor(), [long], pose)
+    assert len(pose.crops) == runs and bool(people) is found
+    # The pair is one square as tall as the crop (240 px: 200 + 10 % each side), the
+    # rotation alone the crop (72 x 240 px).
+    assert pose.crops[0] == (240, 240) and pose.crops[1:] == [(240, 72)] * (runs - 1)
 
 
 def test_a_piece_of_a_body_clearly_found_is_not_tried_alone() -> None:

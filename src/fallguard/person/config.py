@@ -71,9 +71,21 @@ class PersonConfig:
         On the real photos of tools/measure_pose_models.py, upright people score 0.37 to
         0.58 and things at most 0.19 at the rotations a lying body allows (models/README.md).
     early_accept_score : float
-        A rotation scoring this much is kept without trying the others (one pose run
-        instead of two): upside-down people scored at most 0.30 on the measured photos,
-        so only a body the right way up reaches it.
+        A rotation scoring this much is kept without trying the others: upside-down
+        people scored at most 0.30 on the measured photos, so only a body the right way up
+        reaches it.
+    pair_rotations : bool
+        The two rotations of an elongated candidate (its long axis upright, the head one
+        way or the other: the 3D shape does not tell which, models/README.md) are shown to
+        the pose model side by side in one crop, one run instead of two; the
+        single-person model puts its person on the copy that looks more like one, and its
+        mean keypoint confidence is the pair's score. Off: one run per rotation.
+    pair_min_score : float
+        A pair scoring less is neither way a person and is not run again; a pair scoring
+        from this up to ``min_person_score`` is run again on its chosen rotation alone
+        (the copy beside it lowers the score of some bodies). The pair scores of
+        models/README.md: things at most 0.16, people whose rotation alone reaches
+        ``min_person_score`` at least 0.19.
     min_keypoint_score : float
         Keypoints below this confidence are not placed in 3D nor used for the posture.
     depth_window_px : int
@@ -114,6 +126,8 @@ class PersonConfig:
     min_crop_width_m: float = 0.8
     min_person_score: float = 0.3
     early_accept_score: float = 0.4
+    pair_rotations: bool = True
+    pair_min_score: float = 0.15
     min_keypoint_score: float = 0.2
     depth_window_px: int = 3
     min_depth_keypoints: int = 3

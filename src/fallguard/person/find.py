@@ -61,6 +61,9 @@ _FOOTPRINT_CELL_M = 0.02
 # A ray to a candidate within about this many radians of its long axis does not fix the
 # crop's across direction.
 _PARALLEL_EPS = 1e-3
+# A pair of rotations (`_pair_pose`) is resampled at most this many times the pose model's
+# input size: area-shrunk from there, as finely as from the full crop.
+_PAIR_OVERSAMPLING = 2.0
 # The top of a candidate's visible surface: this percentile of its points' heights.
 _TOP_PERCENTILE = 90.0
 
@@ -544,10 +547,15 @@ def _place(
 ) -> tuple[np.ndarray, str]:  # fmt: skip
     """Camera-frame keypoints (17, 3), NaN where unknown, and how they were placed."""
     pts = np.full((N_KEYPOINTS, 3), np.nan)
-    if frame.depth_m is not None:
+    # Depth inside the candidate's mask first; then anywhere at the keypoints: the
+    # segmentation may have left part of the body out (a torso close below the camera
+    # seen only from above, ruled out by its raised bottom).
+    masks = (c.mask, None) if c.mask is not None else (None,)
+    for mask in masks if frame.depth_m is not None else ():
+        assert frame.depth_m is not None
         z = np.array(
             [
-                _depth_at(frame.depth_m, u, v, cfg.depth_window_px, c.mask) if g else math.nan
+                _depth_at(frame.depth_m, u, v, cfg.depth_window_px, mask) if g else math.nan
                 for (u, v), g in zip(xy, good, strict=True)
             ]
         )
@@ -614,8 +622,8 @@ def find_people(
 
     The candidates are tried most body-like first (person boxes, then by
     `PersonCandidate.body_deviation`), with at most ``config.max_pose_runs_per_frame``
-    pose runs in all; a depth candidate whose objects all belong to one already found
-    with ``config.early_accept_score`` (a piece of a body clearly seen) is not tried.
+    pose runs in all; a depth candidate whose objects all belong to one already found to be
+    a person (a piece of a body found whole) is not tried.
 
     Parameters
     ----------
@@ -641,7 +649,7 @@ def find_people(
     )
     runs_left = cfg.max_pose_runs_per_frame
     found: dict[int, PersonFinding] = {}
-    clear: list[set[int]] = []  # members of depth candidates found at the early-accept score
+    clear: list[set[int]] = []  # members of the depth candidates found to be a person
     for k in order:
         c = candidates[k]
         if runs_left <= 0:
@@ -653,9 +661,53 @@ def find_people(
         if best is None or best[1].mean_score < cfg.min_person_score:
             continue
         found[k] = _finding(frame, floor, c, *best, cfg)
-        if c.source == "depth" and found[k].score >= cfg.early_accept_score:
+        if c.source == "depth":
             clear.append(set(c.members))
     return _one_per_body([found[k] for k in sorted(found)])
+
+
+def _crop(frame: Frame, view: _View, scale: float = 1.0) -> np.ndarray:
+    """The frame's colour resampled into ``view``'s crop (``scale`` times its size in
+    pixels), grey outside the frame."""
+    w, h = view.size_wh_px
+    to_frame = view.crop_to_frame @ np.diag([1.0 / scale, 1.0 / scale, 1.0])
+    crop: np.ndarray = cv2.warpPerspective(
+        frame.color, to_frame, (max(1, round(w * scale)), max(1, round(h * scale))),
+        flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_CONSTANT,
+        borderValue=(PAD_GREY, PAD_GREY, PAD_GREY),
+    )  # fmt: skip
+    return crop
+
+
+def _pair_pose(frame: Frame, pair: tuple[_View, _View], est: PoseEstimator) -> tuple[int, Pose2D]:
+    """One pose run on the two opposite rotations of a candidate side by side.
+
+    Both crops (the same size, the body upright in one, upside down in the other) sit
+    centred in the halves of one square, as wide as the taller crop and at least twice as
+    wide as one: the single-person model places its person on the more person-like of
+    the two, at the resolution of one crop alone (its padding to a square holds the other).
+    The crops are resampled at most `_PAIR_OVERSAMPLING` times the model's input size
+    (the model's own area resize then shrinks the square without aliasing).
+
+    Returns (0 or 1: the rotation the pose is on, by the keypoints' summed confidence on
+    each half; the pose in that rotation's crop pixels).
+    """
+    w, h = pair[0].size_wh_px
+    scale = min(1.0, _PAIR_OVERSAMPLING * est.input_size_px / max(h, 2 * w))
+    crops = [_crop(frame, view, scale) for view in pair]
+    ch, cw = crops[0].shape[:2]
+    side = max(ch, 2 * cw)
+    half = side // 2
+    canvas = np.full((side, side, 3), PAD_GREY, np.uint8)
+    y0 = (side - ch) // 2
+    x0s = [k * half + (half - cw) // 2 for k in range(2)]
+    for crop, x0 in zip(crops, x0s, strict=True):
+        canvas[y0 : y0 + ch, x0 : x0 + cw] = crop
+    pose = est.estimate(canvas)
+    on_right = pose.keypoints_px[:, 0] >= half
+    k = int(pose.scores[on_right].sum() > pose.scores[~on_right].sum())
+    shift = np.array([x0s[k], y0], np.float64)
+    return k, Pose2D(keypoints_px=(pose.keypoints_px - shift) / scale, scores=pose.scores)
 
 
 def _best_pose(
@@ -663,17 +715,29 @@ def _best_pose(
     max_runs: int,
 ) -> tuple[tuple[_View, Pose2D] | None, int]:  # fmt: skip
     """The best-scoring rotation of ``c`` (view and pose; None if none was run) among at
-    most ``max_runs`` tried, and the number of pose runs made."""
-    best = None
+    most ``max_runs`` pose runs, and the number of runs made.
+
+    An elongated candidate's two rotations (its long axis both ways) are one run with
+    ``cfg.pair_rotations`` (`_pair_pose`); a pair scoring at least ``cfg.pair_min_score``
+    but under ``cfg.min_person_score`` is run again on its chosen rotation alone (the copy
+    beside it lowers the score of some bodies), and the higher score is kept. Otherwise
+    (a squat candidate's four rotations: a sitting body scores much lower beside its
+    copies, models/README.md) every rotation is one run, until one scores
+    ``cfg.early_accept_score``.
+    """
     views = _floor_views(c, frame, floor, cfg) if c.source == "depth" else None
+    views = views or _image_views(c, cfg.crop_margin)
+    paired = cfg.pair_rotations and len(views) == 2 and max_runs >= 1
+    if paired and views[0].size_wh_px == views[1].size_wh_px:
+        k, pose = _pair_pose(frame, (views[0], views[1]), est)
+        if not cfg.pair_min_score <= pose.mean_score < cfg.min_person_score or max_runs < 2:
+            return (views[k], pose), 1
+        alone = est.estimate(_crop(frame, views[k]))
+        return (views[k], alone if alone.mean_score > pose.mean_score else pose), 2
+    best = None
     runs = 0
-    for view in (views or _image_views(c, cfg.crop_margin))[:max_runs]:
-        crop = cv2.warpPerspective(
-            frame.color, view.crop_to_frame, view.size_wh_px,
-            flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_CONSTANT,
-            borderValue=(PAD_GREY, PAD_GREY, PAD_GREY),
-        )  # fmt: skip
-        pose = est.estimate(crop)
+    for view in views[:max_runs]:
+        pose = est.estimate(_crop(frame, view))
         runs += 1
         if best is None or pose.mean_score > best[1].mean_score:
             best = (view, pose)

@@ -249,7 +249,7 @@ def _pieces(spans: list[tuple[int, int]]):
     for k, (x0, x1) in enumerate(spans):
         ys, xs = np.mgrid[5:35:4, x0:x1:4]
         px = np.stack([xs.ravel(), ys.ravel()], axis=1).astype(np.float64)
-        feet[k] = _footprint(px, px / 100.0)
+        feet[k] = _footprint(px, px / 100.0, np.full(len(px), 0.2))
         mask = np.zeros(_SHAPE, bool)
         mask[5:35, x0:x1] = True
         objects.append(
@@ -293,6 +293,23 @@ def test_a_row_of_touching_pieces_does_not_chain_beyond_a_body() -> None:
     assert all(length <= PersonConfig().max_length_m for _, length, _ in groups)
 
 
+@pytest.mark.parametrize(
+    ("rise_m", "stands_up"),
+    [
+        (0.0, False),  # flat: a photo on a box, a rug
+        (0.3, False),  # a body 0.3 m wide, its heights spread over 0.3 m: top half 0.12 m
+        (0.5, True),  # top half 0.2 m > 0.56 x 0.3 m: a face standing up
+    ],
+)
+def test_a_footprint_rising_like_a_face_stands_up(rise_m, stands_up) -> None:
+    from fallguard.person.find import _stands_up
+
+    feet, _ = _pieces([(0, 150)])  # 1.5 m x 0.3 m
+    heights = np.linspace(0.0, rise_m, len(feet[0].heights_m))
+    foot = dataclasses.replace(feet[0], heights_m=heights)
+    assert _stands_up([foot], PersonConfig()) is stands_up
+
+
 @pytest.mark.shared
 def test_unrelated_low_things_are_not_one_body(shared_data) -> None:
     # pcl_floor: a laptop, a box, a stand, a castor and far pieces, all low; the laptop and
@@ -307,6 +324,22 @@ def test_unrelated_low_things_are_not_one_body(shared_data) -> None:
     assert len(objects) >= 6 and len(cands) <= 2
     assert all(laptop not in c.members for c in cands)
     assert all(len(c.members) <= 2 for c in cands)
+
+
+@pytest.mark.shared
+@pytest.mark.parametrize("max_top_share", [0.56, 100.0])
+def test_a_face_standing_up_is_not_a_candidate(shared_data, max_top_share) -> None:
+    # pcl_floor: a cardboard box and the blue panel beside it are a body's size on the
+    # floor (alone and together), but their points rise like a face (the top half of
+    # their heights spans 0.63-0.68 of their width) where a body lying seen from above
+    # spans at most half (the lying body of the next test is still a candidate).
+    from fallguard.io.sources import open_source
+
+    cam = CameraIntrinsics(525.0, 525.0, 320.0, 240.0, 640, 480)
+    frame = next(iter(open_source(shared_data / "pcl_floor", camera=cam).iter_frames()))
+    floor, objects = detect_obstacles(frame)
+    cands = depth_candidates(objects, frame, floor, PersonConfig(max_top_share=max_top_share))
+    assert [len(c.members) for c in cands] == ([] if max_top_share < 1 else [2, 1])
 
 
 def test_a_lying_body_with_dark_trousers_is_one_candidate() -> None:

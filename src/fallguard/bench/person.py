@@ -3,8 +3,8 @@
 Target (issue 15): with no person-like object in view the stage adds nothing measurable;
 with one, the pose model adds <= 15 ms. Timed on simulated frames (rendered once, then
 processed repeatedly): the paper scene (furniture, cats, a book, a cable: no person-sized
-low object) and a person lying 1.5 m ahead (the rotations its shape allows, 2 crops), plus
-the pose model's forward pass on one crop. The depth path runs once per frame, untimed.
+low object) and a person lying 1.5 m ahead (its two rotations side by side: one pose run),
+plus the pose model's forward pass on one crop. The depth path runs once per frame, untimed.
 """
 
 from __future__ import annotations

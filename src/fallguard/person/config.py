@@ -61,6 +61,12 @@ class PersonConfig:
         a body, and its crops are resampled square-on to the camera; flatter ones parallel
         to the floor (`fallguard.person.find`). Simulated lying bodies: 0.08 (along the
         view, where both are alike) to 0.31; real photos pasted on a low box: at most 0.04.
+    max_top_share : float
+        A depth candidate whose top half (that same span of heights) spans more than
+        this share of its width rises like a face standing up (a box's side, a panel, a
+        chair's back: the real things of pcl_floor and nyu_living, 0.63 to 0.89) rather
+        than lying like a body seen from above (simulated lying bodies and their pieces
+        0.10 to 0.50, photos on a low box at most 0.04, models/README.md): it is not tried.
     min_crop_length_m, min_crop_width_m : float
         The top-down crop of a depth candidate covers at least this much of the floor along
         and across its long axis, so that a body whose dark clothes gave no depth on one
@@ -122,6 +128,7 @@ class PersonConfig:
     max_pose_runs_per_frame: int = 4
     crop_margin: float = 0.1
     round_top_share: float = 0.1
+    max_top_share: float = 0.56
     min_crop_length_m: float = 2.0
     min_crop_width_m: float = 0.8
     min_person_score: float = 0.3

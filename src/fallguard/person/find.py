@@ -204,25 +204,38 @@ def is_person_sized(obj: DepthObject, config: PersonConfig | None = None) -> tup
 @dataclass(frozen=True)
 class _Footprint:
     """A low depth object on the floor: its subsampled mask pixels' floor coordinates
-    (M, 2) m (`_floor_points`: for its size), and of these one per `_FOOTPRINT_CELL_M`
-    cell (for gaps): pixels (N, 2) (x, y), floor coordinates (N, 2) m and their bounds (2,).
+    (M, 2) m and heights above the floor (M,) m (`_floor_points`: for its size and shape),
+    and of these one per `_FOOTPRINT_CELL_M` cell (for gaps): pixels (N, 2) (x, y), floor
+    coordinates (N, 2) m and their bounds (2,).
     """
 
     all_floor_m: np.ndarray
+    heights_m: np.ndarray
     pixels: np.ndarray
     floor_m: np.ndarray
     lo_m: np.ndarray
     hi_m: np.ndarray
 
 
-def _footprint(pixels: np.ndarray, floor_m: np.ndarray) -> _Footprint:
-    """The footprint of points (M, 2) pixels and floor coordinates."""
+def _footprint(pixels: np.ndarray, floor_m: np.ndarray, heights_m: np.ndarray) -> _Footprint:
+    """The footprint of points (M, 2) pixels and floor coordinates, (M,) heights."""
     cells = np.floor(floor_m / _FOOTPRINT_CELL_M).astype(np.int64)
     cells -= cells.min(axis=0)
     keys = cells[:, 0] * (int(cells[:, 1].max()) + 1) + cells[:, 1]
     _, first = np.unique(keys, return_index=True)
     cell_m = floor_m[first]
-    return _Footprint(floor_m, pixels[first], cell_m, cell_m.min(axis=0), cell_m.max(axis=0))
+    lo, hi = cell_m.min(axis=0), cell_m.max(axis=0)
+    return _Footprint(floor_m, heights_m, pixels[first], cell_m, lo, hi)
+
+
+def _stands_up(feet: Sequence[_Footprint], cfg: PersonConfig) -> bool:
+    """Whether the points of ``feet`` (one thing) rise like a face standing up rather than
+    lie like a body (``PersonConfig.max_top_share``)."""
+    floor_m = np.concatenate([f.all_floor_m for f in feet])
+    heights = np.concatenate([f.heights_m for f in feet])
+    width = _principal(floor_m)[4]
+    height, top = np.percentile(heights, [50.0, _TOP_PERCENTILE])
+    return bool(top - height > cfg.max_top_share * width)
 
 
 def _footprint_gap(a: _Footprint, b: _Footprint, reach_m: float) -> tuple[float, int, int]:
@@ -342,7 +355,8 @@ def depth_candidates(
     and legs), up to a body's size (see ``PersonConfig.merge_gap_m``); the group must look
     like a body too. A person-sized object is also tried alone when it is in such a group
     (the group may hold things beside the body that spoil the pose); `find_people` keeps
-    one person of candidates that share objects.
+    one person of candidates that share objects. With the floor, candidates whose points
+    rise like a face standing up (``PersonConfig.max_top_share``) are left out.
     """
     cfg = config or PersonConfig()
     out = []
@@ -351,15 +365,17 @@ def depth_candidates(
         for i in (range(len(objects)) if only is None else only)
         if not (cfg.require_top_in_view and objects[i].box_px[1] <= 0)
     ]
+    feet: dict[int, _Footprint] = {}
     if frame is not None and frame.depth_m is not None and floor is not None and floor.found:
-        feet = {}
         for i in (i for i in seen if objects[i].top_height_m <= cfg.max_top_height_m):
             found = _floor_points(objects[i].mask, frame, floor)
             if found is not None:
-                feet[i] = _footprint(found[0], found[1])
+                feet[i] = _footprint(found[0], found[1], found[3])
         for group, length, width in _groups(feet, objects, frame.depth_m, cfg):
             top = max(objects[i].top_height_m for i in group)
-            if _size_verdict(length, width, top, cfg)[0]:
+            if _size_verdict(length, width, top, cfg)[0] and not _stands_up(
+                [feet[i] for i in group], cfg
+            ):
                 mask = np.logical_or.reduce([objects[i].mask for i in group])
                 main = max(group, key=lambda i: objects[i].n_points)
                 boxes = np.array([objects[i].box_px for i in group], np.float64)
@@ -368,7 +384,7 @@ def depth_candidates(
                 out.append(PersonCandidate(box, "depth", main, mask, tuple(group), dev))
     for i in seen:
         o = objects[i]
-        if is_person_sized(o, cfg)[0]:
+        if is_person_sized(o, cfg)[0] and not (i in feet and _stands_up([feet[i]], cfg)):
             dev = _body_deviation(*_length_width(o), cfg)
             out.append(PersonCandidate(_float_box(o.box_px), "depth", i, o.mask, (i,), dev))
     return out

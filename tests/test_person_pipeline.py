@@ -239,6 +239,23 @@ def test_no_person_like_object_costs_no_pose_run(pipeline) -> None:
     assert all(h.evidence.person is None for h in result.hazards + result.ruled_out)
 
 
+def test_a_person_lying_ahead_costs_one_pose_run(pipeline) -> None:
+    # The bench's person (`fallguard bench pipeline`, "sim person lying 1.5 m"): its body's
+    # two rotations side by side in one run, found there; its torso, a piece of the body
+    # found whole, is not tried again.
+    frame, truth = render(person_scene("lying", 1.5), noise=NoiseModel(), seed=1)
+    pipeline.semantic_map = map_from_truth(truth)
+    calls = []
+    real = pipeline.pose.estimate
+    pipeline.pose.estimate = lambda crop: calls.append(crop.shape) or real(crop)
+    try:
+        h = _one_person_hazard(pipeline.process(frame))
+    finally:
+        del pipeline.pose.estimate
+    assert h.severity is Severity.CRITICAL and h.evidence.person.posture == LYING
+    assert len(calls) == 1 and calls[0][0] == calls[0][1]  # one square: the pair
+
+
 def test_evaluate_people_counts_lying_found_and_standing_flagged(pipeline) -> None:
     cases = []
     for posture, d, pitch in (("lying", 1.5, 40.0), ("standing", 2.5, 25.0)):
@@ -289,6 +306,9 @@ def test_real_photo_lying_on_a_real_frame_is_a_critical_person(
         (2.5, 40.0),
         (3.0, 180.0),  # the head beyond the top of the view
         (3.0, 90.0),
+        # Along the view at 1 m: the torso close below the camera is ruled out by its
+        # raised bottom, so the keypoints' depth is taken outside the candidate's mask.
+        (1.0, 90.0),
     ],
 )
 def test_simulated_far_lying_person_is_a_critical_person(pipeline, distance_m, yaw_deg) -> None:
@@ -298,6 +318,7 @@ def test_simulated_far_lying_person_is_a_critical_person(pipeline, distance_m, y
     pipeline.semantic_map = map_from_truth(truth)
     h = _one_person_hazard(pipeline.process(frame))
     assert h.severity is Severity.CRITICAL and h.evidence.person.posture == LYING
+    assert h.evidence.person.placed_from == "depth" and h.evidence.person.certain
 
 
 @pytest.mark.parametrize(

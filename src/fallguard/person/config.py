@@ -89,9 +89,10 @@ class PersonConfig:
     pair_min_score : float
         A pair scoring less is neither way a person and is not run again; a pair scoring
         from this up to ``min_person_score`` is run again on its chosen rotation alone
-        (the copy beside it lowers the score of some bodies). The pair scores of
-        models/README.md: things at most 0.16, people whose rotation alone reaches
-        ``min_person_score`` at least 0.19.
+        (the copy beside it lowers the score of some bodies). In models/README.md the
+        real things score at most 0.16 in a pair; the body pieces whose better rotation
+        alone reaches ``min_person_score`` at least 0.17, but for two (0.13, 0.15) of
+        bodies found whole.
     min_keypoint_score : float
         Keypoints below this confidence are not placed in 3D nor used for the posture.
     depth_window_px : int

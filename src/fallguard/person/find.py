@@ -469,12 +469,13 @@ def _image_views(c: PersonCandidate, margin: float) -> list[_View]:
 def _principal(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float]:
     """Centre, major and minor unit axes and robust extents along them of (N, 2) points."""
     center = pts.mean(axis=0)
-    _, evecs = np.linalg.eigh(np.cov((pts - center).T) + 1e-12 * np.eye(2))
+    d = pts - center
+    _, evecs = np.linalg.eigh(np.cov(d.T) + 1e-12 * np.eye(2))
     major, minor = evecs[:, 1], evecs[:, 0]
     lo, hi = _EXTENT_PERCENTILES
-    length = float(np.subtract(*np.percentile((pts - center) @ major, [hi, lo])))
-    width = float(np.subtract(*np.percentile((pts - center) @ minor, [hi, lo])))
-    return center, major, minor, length, width
+    along = np.stack([d @ major, d @ minor], axis=1)
+    length, width = np.subtract(*np.percentile(along, [hi, lo], axis=0))
+    return center, major, minor, float(length), float(width)
 
 
 def _floor_views(

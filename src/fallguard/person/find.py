@@ -3,7 +3,8 @@
 The 2D detector rarely boxes a person lying on the floor (a body seen sideways from above),
 so the pose model also runs on the depth objects that have a lying body's size and shape.
 Each candidate is cut out rotated so that its long axis is vertical (a body upright in the
-crop, as the pose model expects), in the rotations its shape allows; the rotation whose
+crop, as the pose model expects), in the rotations its shape allows (an elongated one's
+two, head one way or the other, side by side in one pose run); the rotation whose
 keypoints score highest is kept. A candidate is a person when that score is high enough.
 
 Keypoints are then placed in 3D from the depth image, or, without depth, on the floor ray:
@@ -567,19 +568,18 @@ def _place(
     # Depth inside the candidate's mask first; then anywhere at the keypoints: the
     # segmentation may have left part of the body out (a torso close below the camera
     # seen only from above, ruled out by its raised bottom).
-    masks = (c.mask, None) if c.mask is not None else (None,)
-    for mask in masks if frame.depth_m is not None else ():
-        assert frame.depth_m is not None
-        z = np.array(
-            [
-                _depth_at(frame.depth_m, u, v, cfg.depth_window_px, mask) if g else math.nan
-                for (u, v), g in zip(xy, good, strict=True)
-            ]
-        )
-        if np.isfinite(z[list(TORSO)]).sum() >= cfg.min_depth_keypoints:
-            ok = np.isfinite(z)
-            pts[ok] = backproject_pixels(xy[ok, 0], xy[ok, 1], z[ok], frame.intrinsics)
-            return pts, "depth"
+    if frame.depth_m is not None:
+        for mask in [c.mask, None] if c.mask is not None else [None]:
+            z = np.array(
+                [
+                    _depth_at(frame.depth_m, u, v, cfg.depth_window_px, mask) if g else math.nan
+                    for (u, v), g in zip(xy, good, strict=True)
+                ]
+            )
+            if np.isfinite(z[list(TORSO)]).sum() >= cfg.min_depth_keypoints:
+                ok = np.isfinite(z)
+                pts[ok] = backproject_pixels(xy[ok, 0], xy[ok, 1], z[ok], frame.intrinsics)
+                return pts, "depth"
     if not floor.found or not good.any():
         return pts, "none"
     # The lowest keypoint in the image stands on the floor; the body in the vertical

@@ -249,7 +249,7 @@ def _pieces(spans: list[tuple[int, int]]):
     for k, (x0, x1) in enumerate(spans):
         ys, xs = np.mgrid[5:35:4, x0:x1:4]
         px = np.stack([xs.ravel(), ys.ravel()], axis=1).astype(np.float64)
-        feet[k] = _footprint(px, px / 100.0)
+        feet[k] = _footprint(px, px / 100.0, np.full(len(px), 0.2))
         mask = np.zeros(_SHAPE, bool)
         mask[5:35, x0:x1] = True
         objects.append(
@@ -293,6 +293,23 @@ def test_a_row_of_touching_pieces_does_not_chain_beyond_a_body() -> None:
     assert all(length <= PersonConfig().max_length_m for _, length, _ in groups)
 
 
+@pytest.mark.parametrize(
+    ("rise_m", "stands_up"),
+    [
+        (0.0, False),  # flat: a photo on a box, a rug
+        (0.3, False),  # a body 0.3 m wide, its heights spread over 0.3 m: top half 0.12 m
+        (0.5, True),  # top half 0.2 m > 0.56 x 0.3 m: a face standing up
+    ],
+)
+def test_a_footprint_rising_like_a_face_stands_up(rise_m, stands_up) -> None:
+    from fallguard.person.find import _stands_up
+
+    feet, _ = _pieces([(0, 150)])  # 1.5 m x 0.3 m
+    heights = np.linspace(0.0, rise_m, len(feet[0].heights_m))
+    foot = dataclasses.replace(feet[0], heights_m=heights)
+    assert _stands_up([foot], PersonConfig()) is stands_up
+
+
 @pytest.mark.shared
 def test_unrelated_low_things_are_not_one_body(shared_data) -> None:
     # pcl_floor: a laptop, a box, a stand, a castor and far pieces, all low; the laptop and
@@ -307,6 +324,22 @@ def test_unrelated_low_things_are_not_one_body(shared_data) -> None:
     assert len(objects) >= 6 and len(cands) <= 2
     assert all(laptop not in c.members for c in cands)
     assert all(len(c.members) <= 2 for c in cands)
+
+
+@pytest.mark.shared
+@pytest.mark.parametrize("max_top_share", [0.56, 100.0])
+def test_a_face_standing_up_is_not_a_candidate(shared_data, max_top_share) -> None:
+    # pcl_floor: a cardboard box and the blue panel beside it are a body's size on the
+    # floor (alone and together), but their points rise like a face (the top half of
+    # their heights spans 0.63-0.68 of their width) where a body lying seen from above
+    # spans at most half (the lying body of the next test is still a candidate).
+    from fallguard.io.sources import open_source
+
+    cam = CameraIntrinsics(525.0, 525.0, 320.0, 240.0, 640, 480)
+    frame = next(iter(open_source(shared_data / "pcl_floor", camera=cam).iter_frames()))
+    floor, objects = detect_obstacles(frame)
+    cands = depth_candidates(objects, frame, floor, PersonConfig(max_top_share=max_top_share))
+    assert [len(c.members) for c in cands] == ([] if max_top_share < 1 else [2, 1])
 
 
 def test_a_lying_body_with_dark_trousers_is_one_candidate() -> None:
@@ -333,6 +366,8 @@ def test_a_lying_body_with_dark_trousers_is_one_candidate() -> None:
 class _CountingPose:
     """A pose model that scores every crop ``score`` and records the crops' shapes."""
 
+    input_size_px = 192
+
     def __init__(self, score: float) -> None:
         self.score = score
         self.crops: list[tuple[int, ...]] = []
@@ -357,20 +392,56 @@ def _frame_without_depth():
     return Frame(np.zeros((480, 640, 3), np.uint8), None, cam)
 
 
-def test_the_pose_model_runs_a_bounded_number_of_times_most_body_like_first() -> None:
+def _squat_candidates() -> list[PersonCandidate]:
     # Squat boxes (4 rotations each) of distinct heights; deviations out of list order.
-    cands = [
+    return [
         PersonCandidate((0.0, 0.0, 100.0, 100.0 + 10 * k), "depth", k, None, (k,), dev)
         for k, dev in enumerate([0.9, 0.1, 0.5])
     ]
+
+
+def test_the_pose_model_runs_a_bounded_number_of_times_most_body_like_first() -> None:
     pose = _CountingPose(0.1)  # nothing is a person: every rotation is tried
-    cfg = PersonConfig(max_pose_runs_per_frame=6)
-    assert find_people(_frame_without_depth(), _no_floor(), cands, pose, cfg) == []
+    cfg = PersonConfig(max_pose_runs_per_frame=6, pair_rotations=False)
+    assert find_people(_frame_without_depth(), _no_floor(), _squat_candidates(), pose, cfg) == []
     tall = [max(shape) for shape in pose.crops]
     assert len(tall) == 6
     # All four rotations of the most body-like (110 px, +10 % margin each side), then two
     # of the next (120 px); the least body-like (100 px) is not tried.
     assert tall[:4] == [132] * 4 and tall[4:] == [144] * 2
+
+
+def test_opposite_rotations_of_a_long_candidate_share_one_run() -> None:
+    # Long boxes (2 rotations each: 60 px wide, 200, 220, 240 px long), deviations out of
+    # list order; squat ones keep one run per rotation (the test above).
+    cands = [
+        PersonCandidate((0.0, 0.0, 60.0, 200.0 + 20 * k), "depth", k, None, (k,), dev)
+        for k, dev in enumerate([0.9, 0.1, 0.5])
+    ]
+    pose = _CountingPose(0.1)  # under pair_min_score: no rotation is run alone
+    cfg = PersonConfig(max_pose_runs_per_frame=2)
+    assert find_people(_frame_without_depth(), _no_floor(), cands, pose, cfg) == []
+    # One square per candidate, both crops side by side, as tall as the crop (+10 % each
+    # side): the most body-like (220 px long), then the next (240); not the least.
+    assert pose.crops == [(264, 264), (288, 288)]
+
+
+@pytest.mark.parametrize(
+    ("score", "runs", "found"),
+    [
+        (0.10, 1, False),  # under pair_min_score (0.15): neither way a person
+        (0.20, 2, False),  # unsure: the chosen rotation again alone, still under 0.3
+        (0.35, 1, True),  # a person from the pair alone
+    ],
+)
+def test_an_unsure_pair_is_run_again_alone(score, runs, found) -> None:
+    long = PersonCandidate((0.0, 0.0, 60.0, 200.0), "depth", 0, None, (0,), 0.1)
+    pose = _CountingPose(score)
+    people = find_people(_frame_without_depth(), _no_floor(), [long], pose)
+    assert len(pose.crops) == runs and bool(people) is found
+    # The pair is one square as tall as the crop (240 px: 200 + 10 % each side), the
+    # rotation alone the crop (72 x 240 px).
+    assert pose.crops[0] == (240, 240) and pose.crops[1:] == [(240, 72)] * (runs - 1)
 
 
 def test_a_piece_of_a_body_clearly_found_is_not_tried_alone() -> None:

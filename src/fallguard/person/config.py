@@ -61,6 +61,12 @@ class PersonConfig:
         a body, and its crops are resampled square-on to the camera; flatter ones parallel
         to the floor (`fallguard.person.find`). Simulated lying bodies: 0.08 (along the
         view, where both are alike) to 0.31; real photos pasted on a low box: at most 0.04.
+    max_top_share : float
+        A depth candidate whose top half (that same span of heights) spans more than
+        this share of its width rises like a face standing up (a box's side, a panel, a
+        chair's back: the real things of pcl_floor and nyu_living, 0.63 to 0.89) rather
+        than lying like a body seen from above (simulated lying bodies and their pieces
+        0.10 to 0.50, photos on a low box at most 0.04, models/README.md): it is not tried.
     min_crop_length_m, min_crop_width_m : float
         The top-down crop of a depth candidate covers at least this much of the floor along
         and across its long axis, so that a body whose dark clothes gave no depth on one
@@ -71,9 +77,22 @@ class PersonConfig:
         On the real photos of tools/measure_pose_models.py, upright people score 0.37 to
         0.58 and things at most 0.19 at the rotations a lying body allows (models/README.md).
     early_accept_score : float
-        A rotation scoring this much is kept without trying the others (one pose run
-        instead of two): upside-down people scored at most 0.30 on the measured photos,
-        so only a body the right way up reaches it.
+        A rotation scoring this much is kept without trying the others: upside-down
+        people scored at most 0.30 on the measured photos, so only a body the right way up
+        reaches it.
+    pair_rotations : bool
+        The two rotations of an elongated candidate (its long axis upright, the head one
+        way or the other: the 3D shape does not tell which, models/README.md) are shown to
+        the pose model side by side in one crop, one run instead of two; the
+        single-person model puts its person on the copy that looks more like one, and its
+        mean keypoint confidence is the pair's score. Off: one run per rotation.
+    pair_min_score : float
+        A pair scoring less is neither way a person and is not run again; a pair scoring
+        from this up to ``min_person_score`` is run again on its chosen rotation alone
+        (the copy beside it lowers the score of some bodies). In models/README.md the
+        real things score at most 0.16 in a pair; the body pieces whose better rotation
+        alone reaches ``min_person_score`` at least 0.17, but for two (0.13, 0.15) of
+        bodies found whole.
     min_keypoint_score : float
         Keypoints below this confidence are not placed in 3D nor used for the posture.
     depth_window_px : int
@@ -110,10 +129,13 @@ class PersonConfig:
     max_pose_runs_per_frame: int = 4
     crop_margin: float = 0.1
     round_top_share: float = 0.1
+    max_top_share: float = 0.56
     min_crop_length_m: float = 2.0
     min_crop_width_m: float = 0.8
     min_person_score: float = 0.3
     early_accept_score: float = 0.4
+    pair_rotations: bool = True
+    pair_min_score: float = 0.15
     min_keypoint_score: float = 0.2
     depth_window_px: int = 3
     min_depth_keypoints: int = 3

@@ -3,7 +3,8 @@
 The 2D detector rarely boxes a person lying on the floor (a body seen sideways from above),
 so the pose model also runs on the depth objects that have a lying body's size and shape.
 Each candidate is cut out rotated so that its long axis is vertical (a body upright in the
-crop, as the pose model expects), in the rotations its shape allows; the rotation whose
+crop, as the pose model expects), in the rotations its shape allows (an elongated one's
+two, head one way or the other, side by side in one pose run); the rotation whose
 keypoints score highest is kept. A candidate is a person when that score is high enough.
 
 Keypoints are then placed in 3D from the depth image, or, without depth, on the floor ray:
@@ -61,6 +62,9 @@ _FOOTPRINT_CELL_M = 0.02
 # A ray to a candidate within about this many radians of its long axis does not fix the
 # crop's across direction.
 _PARALLEL_EPS = 1e-3
+# A pair of rotations (`_pair_pose`) is resampled at most this many times the pose model's
+# input size: area-shrunk from there, as finely as from the full crop.
+_PAIR_OVERSAMPLING = 2.0
 # The top of a candidate's visible surface: this percentile of its points' heights.
 _TOP_PERCENTILE = 90.0
 
@@ -201,25 +205,38 @@ def is_person_sized(obj: DepthObject, config: PersonConfig | None = None) -> tup
 @dataclass(frozen=True)
 class _Footprint:
     """A low depth object on the floor: its subsampled mask pixels' floor coordinates
-    (M, 2) m (`_floor_points`: for its size), and of these one per `_FOOTPRINT_CELL_M`
-    cell (for gaps): pixels (N, 2) (x, y), floor coordinates (N, 2) m and their bounds (2,).
+    (M, 2) m and heights above the floor (M,) m (`_floor_points`: for its size and shape),
+    and of these one per `_FOOTPRINT_CELL_M` cell (for gaps): pixels (N, 2) (x, y), floor
+    coordinates (N, 2) m and their bounds (2,).
     """
 
     all_floor_m: np.ndarray
+    heights_m: np.ndarray
     pixels: np.ndarray
     floor_m: np.ndarray
     lo_m: np.ndarray
     hi_m: np.ndarray
 
 
-def _footprint(pixels: np.ndarray, floor_m: np.ndarray) -> _Footprint:
-    """The footprint of points (M, 2) pixels and floor coordinates."""
+def _footprint(pixels: np.ndarray, floor_m: np.ndarray, heights_m: np.ndarray) -> _Footprint:
+    """The footprint of points (M, 2) pixels and floor coordinates, (M,) heights."""
     cells = np.floor(floor_m / _FOOTPRINT_CELL_M).astype(np.int64)
     cells -= cells.min(axis=0)
     keys = cells[:, 0] * (int(cells[:, 1].max()) + 1) + cells[:, 1]
     _, first = np.unique(keys, return_index=True)
     cell_m = floor_m[first]
-    return _Footprint(floor_m, pixels[first], cell_m, cell_m.min(axis=0), cell_m.max(axis=0))
+    lo, hi = cell_m.min(axis=0), cell_m.max(axis=0)
+    return _Footprint(floor_m, heights_m, pixels[first], cell_m, lo, hi)
+
+
+def _stands_up(feet: Sequence[_Footprint], cfg: PersonConfig) -> bool:
+    """Whether the points of ``feet`` (one thing) rise like a face standing up rather than
+    lie like a body (``PersonConfig.max_top_share``)."""
+    floor_m = np.concatenate([f.all_floor_m for f in feet])
+    heights = np.concatenate([f.heights_m for f in feet])
+    width = _principal(floor_m)[4]
+    height, top = np.percentile(heights, [50.0, _TOP_PERCENTILE])
+    return bool(top - height > cfg.max_top_share * width)
 
 
 def _footprint_gap(a: _Footprint, b: _Footprint, reach_m: float) -> tuple[float, int, int]:
@@ -339,7 +356,8 @@ def depth_candidates(
     and legs), up to a body's size (see ``PersonConfig.merge_gap_m``); the group must look
     like a body too. A person-sized object is also tried alone when it is in such a group
     (the group may hold things beside the body that spoil the pose); `find_people` keeps
-    one person of candidates that share objects.
+    one person of candidates that share objects. With the floor, candidates whose points
+    rise like a face standing up (``PersonConfig.max_top_share``) are left out.
     """
     cfg = config or PersonConfig()
     out = []
@@ -348,15 +366,17 @@ def depth_candidates(
         for i in (range(len(objects)) if only is None else only)
         if not (cfg.require_top_in_view and objects[i].box_px[1] <= 0)
     ]
+    feet: dict[int, _Footprint] = {}
     if frame is not None and frame.depth_m is not None and floor is not None and floor.found:
-        feet = {}
         for i in (i for i in seen if objects[i].top_height_m <= cfg.max_top_height_m):
             found = _floor_points(objects[i].mask, frame, floor)
             if found is not None:
-                feet[i] = _footprint(found[0], found[1])
+                feet[i] = _footprint(found[0], found[1], found[3])
         for group, length, width in _groups(feet, objects, frame.depth_m, cfg):
             top = max(objects[i].top_height_m for i in group)
-            if _size_verdict(length, width, top, cfg)[0]:
+            if _size_verdict(length, width, top, cfg)[0] and not _stands_up(
+                [feet[i] for i in group], cfg
+            ):
                 mask = np.logical_or.reduce([objects[i].mask for i in group])
                 main = max(group, key=lambda i: objects[i].n_points)
                 boxes = np.array([objects[i].box_px for i in group], np.float64)
@@ -365,7 +385,7 @@ def depth_candidates(
                 out.append(PersonCandidate(box, "depth", main, mask, tuple(group), dev))
     for i in seen:
         o = objects[i]
-        if is_person_sized(o, cfg)[0]:
+        if is_person_sized(o, cfg)[0] and not (i in feet and _stands_up([feet[i]], cfg)):
             dev = _body_deviation(*_length_width(o), cfg)
             out.append(PersonCandidate(_float_box(o.box_px), "depth", i, o.mask, (i,), dev))
     return out
@@ -450,12 +470,13 @@ def _image_views(c: PersonCandidate, margin: float) -> list[_View]:
 def _principal(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float]:
     """Centre, major and minor unit axes and robust extents along them of (N, 2) points."""
     center = pts.mean(axis=0)
-    _, evecs = np.linalg.eigh(np.cov((pts - center).T) + 1e-12 * np.eye(2))
+    d = pts - center
+    _, evecs = np.linalg.eigh(np.cov(d.T) + 1e-12 * np.eye(2))
     major, minor = evecs[:, 1], evecs[:, 0]
     lo, hi = _EXTENT_PERCENTILES
-    length = float(np.subtract(*np.percentile((pts - center) @ major, [hi, lo])))
-    width = float(np.subtract(*np.percentile((pts - center) @ minor, [hi, lo])))
-    return center, major, minor, length, width
+    along = np.stack([d @ major, d @ minor], axis=1)
+    length, width = np.subtract(*np.percentile(along, [hi, lo], axis=0))
+    return center, major, minor, float(length), float(width)
 
 
 def _floor_views(
@@ -544,17 +565,21 @@ def _place(
 ) -> tuple[np.ndarray, str]:  # fmt: skip
     """Camera-frame keypoints (17, 3), NaN where unknown, and how they were placed."""
     pts = np.full((N_KEYPOINTS, 3), np.nan)
+    # Depth inside the candidate's mask first; then anywhere at the keypoints: the
+    # segmentation may have left part of the body out (a torso close below the camera
+    # seen only from above, ruled out by its raised bottom).
     if frame.depth_m is not None:
-        z = np.array(
-            [
-                _depth_at(frame.depth_m, u, v, cfg.depth_window_px, c.mask) if g else math.nan
-                for (u, v), g in zip(xy, good, strict=True)
-            ]
-        )
-        if np.isfinite(z[list(TORSO)]).sum() >= cfg.min_depth_keypoints:
-            ok = np.isfinite(z)
-            pts[ok] = backproject_pixels(xy[ok, 0], xy[ok, 1], z[ok], frame.intrinsics)
-            return pts, "depth"
+        for mask in [c.mask, None] if c.mask is not None else [None]:
+            z = np.array(
+                [
+                    _depth_at(frame.depth_m, u, v, cfg.depth_window_px, mask) if g else math.nan
+                    for (u, v), g in zip(xy, good, strict=True)
+                ]
+            )
+            if np.isfinite(z[list(TORSO)]).sum() >= cfg.min_depth_keypoints:
+                ok = np.isfinite(z)
+                pts[ok] = backproject_pixels(xy[ok, 0], xy[ok, 1], z[ok], frame.intrinsics)
+                return pts, "depth"
     if not floor.found or not good.any():
         return pts, "none"
     # The lowest keypoint in the image stands on the floor; the body in the vertical
@@ -614,8 +639,8 @@ def find_people(
 
     The candidates are tried most body-like first (person boxes, then by
     `PersonCandidate.body_deviation`), with at most ``config.max_pose_runs_per_frame``
-    pose runs in all; a depth candidate whose objects all belong to one already found
-    with ``config.early_accept_score`` (a piece of a body clearly seen) is not tried.
+    pose runs in all; a depth candidate whose objects all belong to one already found to be
+    a person (a piece of a body found whole) is not tried.
 
     Parameters
     ----------
@@ -641,7 +666,7 @@ def find_people(
     )
     runs_left = cfg.max_pose_runs_per_frame
     found: dict[int, PersonFinding] = {}
-    clear: list[set[int]] = []  # members of depth candidates found at the early-accept score
+    clear: list[set[int]] = []  # members of the depth candidates found to be a person
     for k in order:
         c = candidates[k]
         if runs_left <= 0:
@@ -653,9 +678,53 @@ def find_people(
         if best is None or best[1].mean_score < cfg.min_person_score:
             continue
         found[k] = _finding(frame, floor, c, *best, cfg)
-        if c.source == "depth" and found[k].score >= cfg.early_accept_score:
+        if c.source == "depth":
             clear.append(set(c.members))
     return _one_per_body([found[k] for k in sorted(found)])
+
+
+def _crop(frame: Frame, view: _View, scale: float = 1.0) -> np.ndarray:
+    """The frame's colour resampled into ``view``'s crop (``scale`` times its size in
+    pixels), grey outside the frame."""
+    w, h = view.size_wh_px
+    to_frame = view.crop_to_frame @ np.diag([1.0 / scale, 1.0 / scale, 1.0])
+    crop: np.ndarray = cv2.warpPerspective(
+        frame.color, to_frame, (max(1, round(w * scale)), max(1, round(h * scale))),
+        flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_CONSTANT,
+        borderValue=(PAD_GREY, PAD_GREY, PAD_GREY),
+    )  # fmt: skip
+    return crop
+
+
+def _pair_pose(frame: Frame, pair: tuple[_View, _View], est: PoseEstimator) -> tuple[int, Pose2D]:
+    """One pose run on the two opposite rotations of a candidate side by side.
+
+    Both crops (the same size, the body upright in one, upside down in the other) sit
+    centred in the halves of one square, as wide as the taller crop and at least twice as
+    wide as one: the single-person model places its person on the more person-like of
+    the two, at the resolution of one crop alone (its padding to a square holds the other).
+    The crops are resampled at most `_PAIR_OVERSAMPLING` times the model's input size
+    (the model's own area resize then shrinks the square without aliasing).
+
+    Returns (0 or 1: the rotation the pose is on, by the keypoints' summed confidence on
+    each half; the pose in that rotation's crop pixels).
+    """
+    w, h = pair[0].size_wh_px
+    scale = min(1.0, _PAIR_OVERSAMPLING * est.input_size_px / max(h, 2 * w))
+    crops = [_crop(frame, view, scale) for view in pair]
+    ch, cw = crops[0].shape[:2]
+    side = max(ch, 2 * cw)
+    half = side // 2
+    canvas = np.full((side, side, 3), PAD_GREY, np.uint8)
+    y0 = (side - ch) // 2
+    x0s = [k * half + (half - cw) // 2 for k in range(2)]
+    for crop, x0 in zip(crops, x0s, strict=True):
+        canvas[y0 : y0 + ch, x0 : x0 + cw] = crop
+    pose = est.estimate(canvas)
+    on_right = pose.keypoints_px[:, 0] >= half
+    k = int(pose.scores[on_right].sum() > pose.scores[~on_right].sum())
+    shift = np.array([x0s[k], y0], np.float64)
+    return k, Pose2D(keypoints_px=(pose.keypoints_px - shift) / scale, scores=pose.scores)
 
 
 def _best_pose(
@@ -663,17 +732,29 @@ def _best_pose(
     max_runs: int,
 ) -> tuple[tuple[_View, Pose2D] | None, int]:  # fmt: skip
     """The best-scoring rotation of ``c`` (view and pose; None if none was run) among at
-    most ``max_runs`` tried, and the number of pose runs made."""
-    best = None
+    most ``max_runs`` pose runs, and the number of runs made.
+
+    An elongated candidate's two rotations (its long axis both ways) are one run with
+    ``cfg.pair_rotations`` (`_pair_pose`); a pair scoring at least ``cfg.pair_min_score``
+    but under ``cfg.min_person_score`` is run again on its chosen rotation alone (the copy
+    beside it lowers the score of some bodies), and the higher score is kept. Otherwise
+    (a squat candidate's four rotations: a sitting body scores much lower beside its
+    copies, models/README.md) every rotation is one run, until one scores
+    ``cfg.early_accept_score``.
+    """
     views = _floor_views(c, frame, floor, cfg) if c.source == "depth" else None
+    views = views or _image_views(c, cfg.crop_margin)
+    paired = cfg.pair_rotations and len(views) == 2 and max_runs >= 1
+    if paired and views[0].size_wh_px == views[1].size_wh_px:
+        k, pose = _pair_pose(frame, (views[0], views[1]), est)
+        if not cfg.pair_min_score <= pose.mean_score < cfg.min_person_score or max_runs < 2:
+            return (views[k], pose), 1
+        alone = est.estimate(_crop(frame, views[k]))
+        return (views[k], alone if alone.mean_score > pose.mean_score else pose), 2
+    best = None
     runs = 0
-    for view in (views or _image_views(c, cfg.crop_margin))[:max_runs]:
-        crop = cv2.warpPerspective(
-            frame.color, view.crop_to_frame, view.size_wh_px,
-            flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_CONSTANT,
-            borderValue=(PAD_GREY, PAD_GREY, PAD_GREY),
-        )  # fmt: skip
-        pose = est.estimate(crop)
+    for view in views[:max_runs]:
+        pose = est.estimate(_crop(frame, view))
         runs += 1
         if best is None or pose.mean_score > best[1].mean_score:
             best = (view, pose)

@@ -3,11 +3,13 @@
 A vertical surface is a plane that holds the floor's normal, so seen from above it is a
 line: the depth's points between ``min_height_m`` and ``max_height_m`` above the floor,
 sampled on a coarse pixel grid, are projected on the floor plane and lines are found
-there by RANSAC (two points per hypothesis, all hypotheses scored at once). A line is a
-surface when its inliers (within ``inlier_k_sigma`` depth-noise sigmas plus
-``inlier_min_m`` of it) form one contiguous run at least ``min_length_m`` long along it
-and ``min_height_m`` tall above the floor; its inliers are removed and the next one is
-sought, up to ``max_surfaces``.
+there by RANSAC (two points per hypothesis from a seeded generator, all hypotheses scored
+in one numpy pass over blocks of them). A line is a surface when its inliers (within
+``inlier_k_sigma`` depth-noise sigmas plus ``inlier_min_m`` of it) form one contiguous run
+at least ``min_length_m`` long along it and ``min_height_m`` tall above the floor; its
+inliers are removed and the next one is sought, up to ``max_surfaces``. The search stops
+as soon as the points left cannot hold a surface (too few, too little height span, no foot,
+too short an extent), which changes no result.
 
 Pure: depth and floor in, :class:`VerticalSurface` out. The rules use them without a map
 ("part of a wall", "furniture by the wall"); the pipeline times the search as ``walls``
@@ -144,7 +146,8 @@ def _sample(depth_m: np.ndarray, intr: CameraIntrinsics, n: int) -> np.ndarray:
     h, w = depth_m.shape
     stride = max(1, round(float(np.sqrt(h * w / max(n, 1)))))
     ys, xs = np.mgrid[stride // 2 : h : stride, stride // 2 : w : stride]
-    z = depth_m[ys, xs]
+    # Sampled before the float64 cast: only the grid's pixels are converted.
+    z = np.asarray(depth_m[stride // 2 :: stride, stride // 2 :: stride], dtype=np.float64)
     ok = np.isfinite(z) & (z > 0)
     return backproject_pixels(xs[ok], ys[ok], z[ok], intr)
 
@@ -159,6 +162,95 @@ def _longest_run(along: np.ndarray, max_gap_m: float) -> tuple[float, float, np.
     k = int(np.argmax(s[ends] - s[starts]))
     lo, hi = float(s[starts[k]]), float(s[ends[k]])
     return lo, hi, (along >= lo) & (along <= hi)
+
+
+#: Hypotheses scored per block: a block's (rows, points) buffers stay in the CPU cache.
+_SCORE_BLOCK_ROWS = 32
+
+
+def _inlier_counts(
+    nx: np.ndarray, ny: np.ndarray, c: np.ndarray, pxy: np.ndarray, tol_m: np.ndarray
+) -> np.ndarray:
+    """Points within ``tol_m`` of each line ``nx * x + ny * y = c``.
+
+    Parameters
+    ----------
+    nx, ny, c : ndarray, shape (K,), float64
+        The lines' unit normals and offsets (m).
+    pxy : ndarray, shape (M, 2), float64
+        Points on the floor plane (m).
+    tol_m : ndarray, shape (M,), float64
+        Each point's inlier distance (m).
+
+    Returns
+    -------
+    ndarray, shape (K,), int64: inliers per line, the same as ``(np.abs(nx[:, None] *
+    x + ny[:, None] * y - c[:, None]) <= tol_m).sum(1)`` (same operations, in blocks of
+    rows into reused buffers).
+    """
+    k, m = len(c), len(pxy)
+    x, y = np.ascontiguousarray(pxy[:, 0]), np.ascontiguousarray(pxy[:, 1])
+    counts = np.empty(k, dtype=np.int64)
+    rows = min(k, _SCORE_BLOCK_ROWS)
+    dist = np.empty((rows, m))
+    term = np.empty((rows, m))
+    inside = np.empty((rows, m), dtype=bool)
+    for r0 in range(0, k, rows):
+        r1 = min(k, r0 + rows)
+        dd, tt, ii = dist[: r1 - r0], term[: r1 - r0], inside[: r1 - r0]
+        np.multiply(nx[r0:r1, None], x, out=dd)
+        np.multiply(ny[r0:r1, None], y, out=tt)
+        dd += tt
+        dd -= c[r0:r1, None]
+        np.abs(dd, out=dd)
+        np.less_equal(dd, tol_m, out=ii)
+        counts[r0:r1] = np.count_nonzero(ii, axis=1)
+    return counts
+
+
+def _can_hold_surface(xy: np.ndarray, height_m: np.ndarray, cfg: WallConfig) -> bool:
+    """Whether the points still sought, ``xy`` (M, 2) on the floor plane with their
+    ``height_m`` (M,), can hold one more surface.
+
+    Necessary conditions only (a surface is a subset of them): enough points, a height
+    span of ``min_height_m`` with a point low enough to be a foot, and a bounding box
+    whose diagonal reaches ``min_length_m``. When one fails no later line can be kept,
+    so the search stops there without changing its result.
+    """
+    if len(xy) < cfg.min_inliers:
+        return False
+    low = float(height_m.min())
+    if low > cfg.max_foot_height_m or float(height_m.max()) - low < cfg.min_height_m:
+        return False
+    span = xy.max(0) - xy.min(0)
+    return float(np.hypot(span[0], span[1])) >= cfg.min_length_m
+
+
+def _percentiles(values: np.ndarray, q_percent: tuple[float, ...]) -> list[float]:
+    """``np.percentile(values, q_percent)`` (method "linear"), the same floats.
+
+    Written out because numpy's general path costs more than the wall search's other
+    steps on a line's few hundred points: a partition at the neighbours of each virtual
+    index ``(n - 1) q``, then numpy's two-sided interpolation (from the lower value below
+    a fraction of 0.5, from the upper one from 0.5 on).
+    """
+    n = len(values)
+    below: list[int] = []
+    fractions: list[float] = []
+    for q in q_percent:
+        virtual = (n - 1) * (q / 100)
+        k = min(int(np.floor(virtual)), n - 1)
+        below.append(k)
+        fractions.append(virtual - k)
+    part = np.partition(values, sorted({i for k in below for i in (k, min(k + 1, n - 1))}))
+    out = []
+    for k, t in zip(below, fractions, strict=True):
+        if k >= n - 1:
+            out.append(float(part[n - 1]))
+            continue
+        a, b = float(part[k]), float(part[k + 1])
+        out.append(b - (b - a) * (1 - t) if t >= 0.5 else a + (b - a) * t)
+    return out
 
 
 def find_vertical_surfaces(
@@ -186,7 +278,7 @@ def find_vertical_surfaces(
     dcfg = depth_config or DepthConfig()
     if not cfg.enabled or not floor.found:
         return []
-    pts = _sample(np.asarray(depth_m, dtype=np.float64), intrinsics, cfg.sample_points)
+    pts = _sample(np.asarray(depth_m), intrinsics, cfg.sample_points)
     n = np.asarray(floor.normal_camera, dtype=np.float64)
     height = pts @ n + floor.offset_camera_m
     keep = (height >= cfg.min_candidate_height_m) & (height <= cfg.max_height_m)
@@ -200,9 +292,10 @@ def find_vertical_surfaces(
     out: list[VerticalSurface] = []
     alive = np.ones(len(pts), dtype=bool)
     for _ in range(cfg.max_attempts):
-        if len(out) >= cfg.max_surfaces or alive.sum() < cfg.min_inliers:
-            break
         idx = np.flatnonzero(alive)
+        pxy, ptol = xy[idx], tol[idx]
+        if len(out) >= cfg.max_surfaces or not _can_hold_surface(pxy, height[idx], cfg):
+            break
         pairs = rng.integers(0, len(idx), size=(cfg.hypotheses, 2))
         a, b = xy[idx[pairs[:, 0]]], xy[idx[pairs[:, 1]]]
         d = b - a
@@ -211,29 +304,28 @@ def find_vertical_surfaces(
         if not good.any():
             break
         a, d = a[good], d[good] / norm[good, None]
-        nx, ny = -d[:, 1:2], d[:, 0:1]  # line normals, (K, 1) each
-        c = nx * a[:, 0:1] + ny * a[:, 1:2]
-        pxy = xy[idx]
-        inl = np.abs(nx * pxy[None, :, 0] + ny * pxy[None, :, 1] - c) <= tol[idx][None, :]
-        best = int(np.argmax(inl.sum(1)))
-        members = idx[inl[best]]
+        nx, ny = -d[:, 1], d[:, 0]  # line normals, (K,) each
+        c = nx * a[:, 0] + ny * a[:, 1]
+        best = int(np.argmax(_inlier_counts(nx, ny, c, pxy, ptol)))
+        on_best = np.abs(nx[best] * pxy[:, 0] + ny[best] * pxy[:, 1] - c[best]) <= ptol
+        members = idx[on_best]
         if len(members) < cfg.min_inliers:
             break
         # Refine: the line through the inliers' mean along their main axis.
         centre = xy[members].mean(0)
         _, _, vt = np.linalg.svd(xy[members] - centre, full_matrices=False)
         direction, normal = vt[0], np.array([-vt[0][1], vt[0][0]])
-        res = (xy[idx] - centre) @ normal
-        members = idx[np.abs(res) <= tol[idx]]
+        res = (pxy - centre) @ normal
+        members = idx[np.abs(res) <= ptol]
         alive[members] = False  # not sought again, whether it makes a surface or not
         along = (xy[members] - centre) @ direction
         lo, hi, run = _longest_run(along, cfg.max_gap_m)
+        if hi - lo < cfg.min_length_m:
+            continue
         members = members[run]
         hs = height[members]
-        bottom, top = (float(v) for v in np.percentile(hs, [2, 98]))
-        if hi - lo < cfg.min_length_m or top - bottom < cfg.min_height_m:
-            continue
-        if bottom > cfg.max_foot_height_m:
+        bottom, top = _percentiles(hs, (2.0, 98.0))
+        if top - bottom < cfg.min_height_m or bottom > cfg.max_foot_height_m:
             continue
         if (camera_xy - centre) @ normal < 0:
             normal = -normal

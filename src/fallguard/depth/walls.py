@@ -164,6 +164,25 @@ def _longest_run(along: np.ndarray, max_gap_m: float) -> tuple[float, float, np.
     return lo, hi, (along >= lo) & (along <= hi)
 
 
+def _hypotheses(
+    rng: np.random.Generator, xy: np.ndarray, cfg: WallConfig
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """``cfg.hypotheses`` lines through pairs of the points ``xy`` (M, 2) drawn by
+    ``rng``, pairs closer than a quarter of ``min_length_m`` dropped: unit normals
+    ``nx``, ``ny`` and offsets ``c`` (m) of ``nx * x + ny * y = c``, shape (K,) each;
+    None when no pair is far enough apart."""
+    pairs = rng.integers(0, len(xy), size=(cfg.hypotheses, 2))
+    a, b = xy[pairs[:, 0]], xy[pairs[:, 1]]
+    d = b - a
+    norm = np.hypot(d[:, 0], d[:, 1])
+    good = norm > cfg.min_length_m * 0.25
+    if not good.any():
+        return None
+    a, d = a[good], d[good] / norm[good, None]
+    nx, ny = -d[:, 1], d[:, 0]
+    return nx, ny, nx * a[:, 0] + ny * a[:, 1]
+
+
 #: Hypotheses scored per block: a block's (rows, points) buffers stay in the CPU cache.
 _SCORE_BLOCK_ROWS = 32
 
@@ -253,6 +272,75 @@ def _percentiles(values: np.ndarray, q_percent: tuple[float, ...]) -> list[float
     return out
 
 
+@dataclass(frozen=True)
+class _Candidates:
+    """The sampled points that may lie on a surface, seen from above.
+
+    Attributes
+    ----------
+    xy_m : ndarray, shape (M, 2), float64
+        Positions on the floor plane, in the basis ``e1``, ``e2``.
+    height_m : ndarray, shape (M,), float64
+        Heights above the floor.
+    tol_m : ndarray, shape (M,), float64
+        Each point's inlier distance (its depth's noise).
+    e1, e2 : ndarray, shape (3,), float64
+        The floor plane's basis in the camera frame.
+    """
+
+    xy_m: np.ndarray
+    height_m: np.ndarray
+    tol_m: np.ndarray
+    e1: np.ndarray
+    e2: np.ndarray
+
+    @classmethod
+    def of(
+        cls, pts: np.ndarray, floor: FloorPlane, cfg: WallConfig, dcfg: DepthConfig
+    ) -> _Candidates:
+        """Of camera points ``pts`` (N, 3): those within the height and range limits."""
+        n = np.asarray(floor.normal_camera, dtype=np.float64)
+        height = pts @ n + floor.offset_camera_m
+        keep = (height >= cfg.min_candidate_height_m) & (height <= cfg.max_height_m)
+        keep &= np.sqrt((pts * pts).sum(1)) <= cfg.max_range_m
+        pts, height = pts[keep], height[keep]
+        e1, e2 = floor_basis(n)
+        xy = np.stack([pts @ e1, pts @ e2], axis=1)
+        tol = cfg.inlier_k_sigma * dcfg.sigma_z_m(pts[:, 2]) + cfg.inlier_min_m
+        return cls(xy, height, tol, e1, e2)
+
+    def surface(
+        self,
+        floor: FloorPlane,
+        centre: np.ndarray,
+        direction: np.ndarray,
+        members: np.ndarray,
+        extent_m: tuple[float, float, float, float],
+    ) -> VerticalSurface:
+        """The surface of the line through ``centre`` (2,) along the unit ``direction``
+        (2,) held by the points ``members`` (indices), with ``extent_m`` = (start, end,
+        bottom, top)."""
+        normal = np.array([-direction[1], direction[0]])
+        if -centre @ normal < 0:  # towards the camera, the origin seen from above
+            normal = -normal
+        e1, e2 = self.e1, self.e2
+        n = np.asarray(floor.normal_camera, dtype=np.float64)
+        resid = (self.xy_m[members] - centre) @ normal
+        start, end, bottom, top = extent_m
+        return VerticalSurface(
+            # The foot of the line's centre on the floor plane.
+            origin_camera_m=centre[0] * e1 + centre[1] * e2 - floor.offset_camera_m * n,
+            direction_camera=direction[0] * e1 + direction[1] * e2,
+            normal_camera=normal[0] * e1 + normal[1] * e2,
+            start_m=start,
+            end_m=end,
+            bottom_height_m=bottom,
+            top_height_m=top,
+            residual_m=float(1.4826 * np.median(np.abs(resid - np.median(resid)))),
+            n_points=len(members),
+        )
+
+
 def find_vertical_surfaces(
     depth_m: np.ndarray,
     intrinsics: CameraIntrinsics,
@@ -278,34 +366,22 @@ def find_vertical_surfaces(
     dcfg = depth_config or DepthConfig()
     if not cfg.enabled or not floor.found:
         return []
-    pts = _sample(np.asarray(depth_m), intrinsics, cfg.sample_points)
-    n = np.asarray(floor.normal_camera, dtype=np.float64)
-    height = pts @ n + floor.offset_camera_m
-    keep = (height >= cfg.min_candidate_height_m) & (height <= cfg.max_height_m)
-    keep &= np.sqrt((pts * pts).sum(1)) <= cfg.max_range_m
-    pts, height = pts[keep], height[keep]
-    e1, e2 = floor_basis(n)
-    xy = np.stack([pts @ e1, pts @ e2], axis=1)
-    tol = cfg.inlier_k_sigma * dcfg.sigma_z_m(pts[:, 2]) + cfg.inlier_min_m
+    cand = _Candidates.of(
+        _sample(np.asarray(depth_m), intrinsics, cfg.sample_points), floor, cfg, dcfg
+    )
+    xy, height, tol = cand.xy_m, cand.height_m, cand.tol_m
     rng = np.random.default_rng(cfg.seed)
-    camera_xy = np.zeros(2)  # the camera seen from above (origin of the camera frame)
     out: list[VerticalSurface] = []
-    alive = np.ones(len(pts), dtype=bool)
+    alive = np.ones(len(xy), dtype=bool)
     for _ in range(cfg.max_attempts):
         idx = np.flatnonzero(alive)
         pxy, ptol = xy[idx], tol[idx]
         if len(out) >= cfg.max_surfaces or not _can_hold_surface(pxy, height[idx], cfg):
             break
-        pairs = rng.integers(0, len(idx), size=(cfg.hypotheses, 2))
-        a, b = xy[idx[pairs[:, 0]]], xy[idx[pairs[:, 1]]]
-        d = b - a
-        norm = np.hypot(d[:, 0], d[:, 1])
-        good = norm > cfg.min_length_m * 0.25
-        if not good.any():
+        lines = _hypotheses(rng, pxy, cfg)
+        if lines is None:
             break
-        a, d = a[good], d[good] / norm[good, None]
-        nx, ny = -d[:, 1], d[:, 0]  # line normals, (K,) each
-        c = nx * a[:, 0] + ny * a[:, 1]
+        nx, ny, c = lines
         best = int(np.argmax(_inlier_counts(nx, ny, c, pxy, ptol)))
         on_best = np.abs(nx[best] * pxy[:, 0] + ny[best] * pxy[:, 1] - c[best]) <= ptol
         members = idx[on_best]
@@ -327,25 +403,6 @@ def find_vertical_surfaces(
         bottom, top = _percentiles(hs, (2.0, 98.0))
         if top - bottom < cfg.min_height_m or bottom > cfg.max_foot_height_m:
             continue
-        if (camera_xy - centre) @ normal < 0:
-            normal = -normal
-        d3 = direction[0] * e1 + direction[1] * e2
-        n3 = normal[0] * e1 + normal[1] * e2
-        # The foot of the line's centre on the floor plane.
-        origin = centre[0] * e1 + centre[1] * e2 - floor.offset_camera_m * n
-        resid = (xy[members] - centre) @ normal
-        out.append(
-            VerticalSurface(
-                origin_camera_m=origin,
-                direction_camera=d3,
-                normal_camera=n3,
-                start_m=lo,
-                end_m=hi,
-                bottom_height_m=bottom,
-                top_height_m=top,
-                residual_m=float(1.4826 * np.median(np.abs(resid - np.median(resid)))),
-                n_points=len(members),
-            )
-        )
+        out.append(cand.surface(floor, centre, direction, members, (lo, hi, bottom, top)))
     out.sort(key=lambda s: -s.length_m)
     return out

@@ -156,9 +156,9 @@ def _floor_of(frame: Frame) -> FloorPlane:
 @pytest.mark.parametrize("i", [0, 20, 44])
 def test_simulated_paper_scene_frames_equal_the_reference(i: int) -> None:
     """Frames of the bench's moving-camera paper scene (frames 20 and 44 hold one and two
-    surfaces: the sofa's and the cabinet's fronts)."""
+    surfaces: the sofa's and the cabinet's fronts), with the true floor of the render."""
     frame = _moving_paper_scene(i)
-    floor = _floor_of(frame)
+    floor = _floor(frame)
     assert frame.depth_m is not None
     got = find_vertical_surfaces(frame.depth_m, frame.intrinsics, floor)
     _assert_same(got, _reference(frame, floor))

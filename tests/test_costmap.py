@@ -6,18 +6,22 @@ import numpy as np
 import pytest
 
 from fallguard.errors import InputError
+from fallguard.output import scene_markers
 from fallguard.output.costmap import CostmapConfig, CostSource, HazardCostmap, stamp_costs
 from fallguard.output.scene_markers import (
     SEVERITY_RGB,
     TENTATIVE_ALPHA,
     MarkerCache,
     MarkerMsgTypes,
+    MarkerStream,
     detection_specs,
     marker_array,
+    marker_changes,
     marker_specs,
 )
 from fallguard.tracking import TrackedHazard
 from fallguard.vocab.hazard import Hazard, Severity
+from marker_state import apply_array
 
 SMALL = CostmapConfig(width_m=4.0, height_m=2.0, origin_x_m=-1.0, origin_y_m=-1.0)
 
@@ -124,7 +128,7 @@ def test_marker_specs_sphere_and_label_per_track():
 class _Msg:
     """A stand-in message class: keyword fields, nested vectors made on first use."""
 
-    DELETEALL, ADD, SPHERE, TEXT_VIEW_FACING = 3, 0, 2, 9
+    DELETEALL, DELETE, ADD, SPHERE, TEXT_VIEW_FACING = 3, 2, 0, 2, 9
 
     def __init__(self, **fields):
         self.__dict__.update(fields)
@@ -164,6 +168,145 @@ def test_marker_array_reuses_the_cached_markers_and_equals_a_fresh_array():
     assert after.markers[1] is before.markers[1] and after.markers[2] is before.markers[2]
     assert after.markers[2].text == "#3 book (critical)" and after.markers[1].pose.position.x == 1.5
     assert set(cache.markers) == {(s.ns, s.id) for s in second}
+
+
+TYPES = MarkerMsgTypes(_Msg, _Msg, _Msg)
+
+
+def _moved(track, dx_m):
+    x, y, z = track.position_world
+    return _track(track.track_id, track.severity.value, track.confirmed, (x + dx_m, y, z))
+
+
+def test_marker_changes_send_what_changed_and_delete_what_is_gone():
+    book, cat = _track(3, "high", False), _track(4, "moderate", True)
+    cache = MarkerCache()
+    marker_array(marker_specs([book, cat]), 1.0, "map", TYPES, cache)
+
+    def changes(tracks, stamp):
+        return marker_changes(marker_specs(tracks), stamp, "map", TYPES, cache, 0.01)
+
+    # Millimetres of wander: nothing is sent, the markers stay where they were drawn.
+    assert changes([_moved(book, 0.004), cat], 2.0) is None
+    assert changes([_moved(book, 0.008), cat], 3.0) is None
+    assert cache.markers[("fallguard/body", 3)][0].position_world_m[0] == 1.0
+    # 12 mm from where it was drawn: the book's sphere and label again, nothing else.
+    moved = changes([_moved(book, 0.012), cat], 4.0)
+    assert [(m.ns, m.id, m.action) for m in moved.markers] == [
+        ("fallguard/body", 3, _Msg.ADD),
+        ("fallguard/label", 3, _Msg.ADD),
+    ]
+    assert moved.markers[0].pose.position.x == pytest.approx(1.012)
+    assert moved.markers[0].header.stamp == 4.0 and moved.markers[0].header.frame_id == "map"
+    # Confirmed: same place, opaque, the "?" gone.
+    confirmed = changes([_track(3, "high", True, (1.012, 2.0, 0.05)), cat], 5.0)
+    assert [m.color.a for m in confirmed.markers] == [0.9, 0.9]
+    assert confirmed.markers[1].text == "#3 book (high)"
+    # The cat goes, a cup comes: DELETEs of the cat's two markers, then the cup's.
+    cup = _track(7, "critical", True, (0.0, 0.0, 0.0))
+    swapped = changes([_track(3, "high", True, (1.012, 2.0, 0.05)), cup], 6.0)
+    assert [(m.ns, m.id, m.action) for m in swapped.markers] == [
+        ("fallguard/body", 4, _Msg.DELETE),
+        ("fallguard/label", 4, _Msg.DELETE),
+        ("fallguard/body", 7, _Msg.ADD),
+        ("fallguard/label", 7, _Msg.ADD),
+    ]
+    assert set(cache.markers) == {
+        (ns, i) for ns in ("fallguard/body", "fallguard/label") for i in (3, 7)
+    }
+
+
+def _drawn(m):
+    """What a display draws of a marker (copied: the sender reuses its messages)."""
+    p, v, c = m.pose.position, m.scale, m.color
+    return {
+        "type": m.type,
+        "text": m.text,
+        "frame_id": m.header.frame_id,
+        "frame_locked": m.frame_locked,
+        "position": (p.x, p.y, p.z),
+        "rest": (m.pose.orientation.w, v.x, v.y, v.z, c.r, c.g, c.b, c.a),
+    }
+
+
+def _assert_draws(state, tracks, min_move_m):
+    """``state`` draws the tracks' markers: each within ``min_move_m`` of its place."""
+    whole = marker_array(marker_specs(tracks), 0.0, "map", TYPES)
+    want = apply_array({}, whole, _drawn)
+    assert set(state) == set(want)
+    for key, w in want.items():
+        got = state[key]
+        assert {k: v for k, v in got.items() if k != "position"} == {
+            k: v for k, v in w.items() if k != "position"
+        }, key
+        assert np.linalg.norm(np.subtract(got["position"], w["position"])) <= min_move_m, key
+
+
+def test_a_subscriber_applying_every_array_of_a_marker_stream_draws_the_tracks():
+    """Tracks appear, wander, get confirmed, change severity and go, over 90 frames at
+    15 Hz: after every frame, the markers a subscriber holds are the tracks' (within the
+    move threshold); whole arrays exactly on the first frame and once a second."""
+    rng = np.random.default_rng(5)
+    stream = MarkerStream(TYPES, "map", full_period_s=1.0, min_move_m=0.01)
+    tracks: dict[int, TrackedHazard] = {}
+    state: dict = {}
+    whole_at, empty = [], 0
+    for i in range(90):
+        if rng.random() < 0.15 or not tracks:
+            tid = max(tracks, default=0) + 1
+            tracks[tid] = _track(tid, "moderate", False, tuple(rng.uniform(-3, 3, 3)))
+        if rng.random() < 0.05 and len(tracks) > 1:
+            del tracks[int(rng.choice(list(tracks)))]
+        for t in tracks.values():
+            t.position_world = tuple(np.add(t.position_world, rng.normal(0, 0.002, 3)))
+            if rng.random() < 0.05:
+                t.confirmed = True
+            if rng.random() < 0.03:
+                t.severity = Severity.HIGH
+        live = [tracks[k] for k in sorted(tracks)]
+        array = stream.frame(live, float(i), 1_800_000_000.0 + i / 15.0, subscribers=1)
+        if array is None:
+            empty += 1
+            continue
+        if array.markers[0].action == _Msg.DELETEALL:
+            whole_at.append(i)
+        assert all(m.action != _Msg.DELETEALL for m in array.markers[1:])
+        apply_array(state, array, _drawn)
+        _assert_draws(state, live, 0.01)
+    assert whole_at == [0, 15, 30, 45, 60, 75]
+    assert empty > 20  # most frames change nothing a display would show
+    # A newcomer gets the whole state at once.
+    _assert_draws(apply_array({}, stream.whole(live, 99.0), _drawn), live, 0.0)
+
+
+def test_a_marker_stream_builds_nothing_unsubscribed_and_all_for_a_new_subscriber(monkeypatch):
+    built = []
+    monkeypatch.setattr(
+        scene_markers, "marker_specs", lambda *a: built.append(1) or marker_specs(*a)
+    )
+    stream = MarkerStream(TYPES, "map", full_period_s=1.0, min_move_m=0.01)
+    tracks = [_track(3, "high", True)]
+
+    def kind(array):
+        if array is None:
+            return None
+        return "whole" if array.markers[0].action == _Msg.DELETEALL else "changes"
+
+    steps = [  # (stamp s, subscribers, what is sent)
+        (0.0, 0, None),
+        (0.1, 1, "whole"),  # the first subscriber
+        (0.2, 1, None),  # nothing changed
+        (0.3, 2, "whole"),  # one more
+        (0.4, 1, None),  # one left: the other has everything
+        (0.5, 0, None),
+        (0.6, 1, "whole"),  # a subscriber again
+        (1.5, 1, None),
+        (1.6, 1, "whole"),  # 1 s of image time after the last whole one
+        (0.2, 1, "whole"),  # time jumped back (a recording restarted)
+    ]
+    for stamp_s, subscribers, sent in steps:
+        assert kind(stream.frame(tracks, stamp_s, stamp_s, subscribers)) == sent, stamp_s
+    assert len(built) == sum(n > 0 for _, n, _ in steps)  # not one while unsubscribed
 
 
 def _hazard(i, severity, world, size=None):

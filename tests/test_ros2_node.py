@@ -24,6 +24,7 @@ import pytest
 
 from fallguard.geometry import head_camera_pose
 from fallguard.ros2.env import Ros2UnavailableError, import_rclpy
+from marker_state import DELETEALL, marker_state
 
 pytestmark = pytest.mark.ros2
 
@@ -398,7 +399,7 @@ def test_markers_detections_and_costmap_agree_with_the_tf(graph, recordings):
             for d in reversed(out.got["dets"])
             if abs(d.header.stamp.sec + d.header.stamp.nanosec * 1e-9 - stamps[-1]) < 1e-4
         )
-        markers = out.got["markers"][-1].markers
+        markers = marker_state(out.got["markers"])  # what RViz shows: every array applied
         grid = out.got["costmap"][-1]
         alarms = [a for m in out.got["alarms"] for a in m["alarms"]]
     # The book, where the scene put it in the map (the camera pose came from /tf).
@@ -417,13 +418,15 @@ def test_markers_detections_and_costmap_agree_with_the_tf(graph, recordings):
     np.testing.assert_allclose([c.x, c.y, c.z], book["position_world"], atol=1e-4)  # JSON rounds
     assert det.results[0].hypothesis.class_id == book["category"]
     assert det.results[0].hypothesis.score == pytest.approx(book["score"], abs=1e-3)
-    # Markers: DELETEALL, then a sphere + label per live track, at the track's position.
-    assert markers[0].action == 3 and markers[0].header.frame_id == "map"
-    spheres = {m.id: m for m in markers if m.type == 2}
+    # Markers: a sphere + label per live track, at the track's position (drawn again once
+    # it moved more than node.markers_min_move_m, 1 cm; the JSON rounds to 0.1 mm).
+    assert all(m.header.frame_id == "map" for m in markers.values())
+    spheres = {m.id: m for m in markers.values() if m.type == 2}
+    labels = {m.id for m in markers.values() if m.type == 9}
     live = {t["track_id"]: t for t in doc["tracking"]["tracks"]}
-    assert set(spheres) == set(live)
+    assert set(spheres) == labels == set(live)
     p = spheres[book_id].pose.position
-    np.testing.assert_allclose([p.x, p.y, p.z], live[book_id]["position_world"], atol=1e-3)
+    assert np.linalg.norm(np.subtract([p.x, p.y, p.z], live[book_id]["position_world"])) < 0.0101
     assert (spheres[book_id].color.r, spheres[book_id].color.g) == pytest.approx((1.0, 0.35))
     # Costmap: map frame, lethal at the confirmed book, free far away.
     assert grid.header.frame_id == "map" and grid.info.resolution == pytest.approx(0.05)
@@ -587,6 +590,7 @@ def test_outputs_nobody_subscribes_to_are_not_built(rclpy, tmp_path, monkeypatch
     from rclpy.parameter import Parameter
 
     from fallguard.bench.ros2 import CASES, WARMUP_FRAMES, _listener, _measure
+    from fallguard.output import scene_markers
     from fallguard.ros2.node import FallguardNode
     from fallguard.sim import paper_scene, render
 
@@ -606,8 +610,15 @@ def test_outputs_nobody_subscribes_to_are_not_built(rclpy, tmp_path, monkeypatch
 
         return counted
 
-    for name in built:
-        monkeypatch.setattr(fg, name, counting(name))
+    monkeypatch.setattr(fg, "detections", counting("detections"))
+    # The markers are built from their specs (fallguard.output.scene_markers.MarkerStream).
+    specs = scene_markers.marker_specs
+
+    def counted_specs(*args):
+        built["markers"] += 1
+        return specs(*args)
+
+    monkeypatch.setattr(scene_markers, "marker_specs", counted_specs)
     renders = [render(paper_scene(), seed=0)[0]]
     frames = WARMUP_FRAMES + 2
     listener = _listener(rclpy, fg, CASES["no visualization subscribed"])
@@ -620,5 +631,98 @@ def test_outputs_nobody_subscribes_to_are_not_built(rclpy, tmp_path, monkeypatch
         assert built == {"markers": frames, "detections": frames}
     finally:
         listener.destroy_node()
+        fg.cleanup()
+        fg.node.destroy_node()
+
+
+def test_markers_go_as_changes_and_a_new_subscriber_gets_the_whole_state(rclpy, tmp_path):
+    """In process: the first array a subscriber gets is the whole state, later ones only
+    changes, and applied in order they draw the live tracks; a subscriber that joins while
+    no frame comes (the node spun, its matched callback) gets the whole state at once."""
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from visualization_msgs.msg import MarkerArray
+
+    from fallguard.bench.ros2 import _messages
+    from fallguard.output.scene_markers import marker_specs
+    from fallguard.ros2.node import FallguardNode
+    from fallguard.sim import paper_scene, render
+
+    db = Parameter("node.db_path", value=str(tmp_path / "hazards.db"))
+    fg = FallguardNode(rclpy, "fallguard_delta", parameter_overrides=[db])
+    fg.node.trigger_configure()
+    fg.node.trigger_activate()
+    fg.deactivate()  # no worker: the frames are processed here
+    topic = fg._pubs["markers"].topic_name
+    viewer = rclpy.create_node("fallguard_delta_viewers")
+    got: dict[str, list] = {"first": [], "late": []}
+    lock = threading.Lock()
+
+    def collect(key):
+        def cb(msg):
+            with lock:
+                got[key].append(msg)
+
+        return cb
+
+    viewer.create_subscription(MarkerArray, topic, collect("first"), 50)
+    executor = SingleThreadedExecutor()
+    executor.add_node(viewer)
+    executor.add_node(fg.node)  # the matched callback of ~/markers runs here
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+
+    def wait(ok, what):
+        deadline = time.monotonic() + TIMEOUT_S
+        while True:
+            with lock:
+                if ok():
+                    return
+            assert time.monotonic() < deadline, what
+            time.sleep(0.05)
+
+    renders = [render(paper_scene(camera_x_m=0.05 * i), seed=i)[0] for i in range(3)]
+    try:
+        wait(lambda: fg._pubs["markers"].get_subscription_count() == 1, "no match")
+        for i in range(8):
+            color, depth, info, tf = _messages(renders[i % 3], 1_800_000_000.0 + i / 15.0)
+            for ts in tf.transforms:
+                ts.header.stamp = color.header.stamp
+            fg._on_tf(tf, static=False)
+            fg._on_info(info)
+            fg.process(time.perf_counter(), color, depth)
+        tracks = fg.hazard_map.tracks
+        want = {(s.ns, s.id): s for s in marker_specs(tracks)}
+        assert len(want) >= 8  # the paper scene's hazards, a sphere and a label each
+        # All of them are published before process returns; delivery takes a moment.
+        wait(lambda: set(marker_state(got["first"])) == set(want), "state not drawn")
+        with lock:
+            arrays = list(got["first"])
+        # A subscriber before the first frame: one (empty) whole array when it matched,
+        # one with the first frame, then only changes within this 0.5 s of image time.
+        wholes = [i for i, a in enumerate(arrays) if a.markers[0].action == DELETEALL]
+        assert wholes[-1] == len(wholes) - 1 and len(wholes) <= 2, wholes
+        assert all(m.action != DELETEALL for a in arrays[len(wholes) :] for m in a.markers)
+        assert len(arrays) - len(wholes) < 7  # frames that changed nothing sent nothing
+        for key, m in marker_state(arrays).items():
+            s = want[key]
+            assert (m.text, m.color.a) == (s.text, pytest.approx(s.rgba[3])), key
+            p = m.pose.position
+            assert np.linalg.norm(np.subtract([p.x, p.y, p.z], s.position_world_m)) <= 0.01
+        # A late subscriber, no frame coming: the whole state from the matched callback.
+        viewer.create_subscription(MarkerArray, topic, collect("late"), 50)
+        wait(lambda: bool(got["late"]), "a late subscriber got nothing")
+        with lock:
+            late = got["late"][0]
+        assert late.markers[0].action == DELETEALL
+        drawn = marker_state([late])
+        assert set(drawn) == set(want)
+        for key, m in drawn.items():
+            p = m.pose.position
+            assert (p.x, p.y, p.z) == pytest.approx(want[key].position_world_m, abs=1e-9)
+    finally:
+        executor.shutdown()
+        spinner.join(timeout=5.0)
+        viewer.destroy_node()
         fg.cleanup()
         fg.node.destroy_node()

@@ -30,6 +30,7 @@ from fallguard.geometry import head_camera_pose
 from fallguard.io.ros_image import camera_info_fields, depth_to_image, rgb_to_image
 from fallguard.io.tf_tree import transform_matrix
 from fallguard.ros.env import RosUnavailableError, import_rospy
+from marker_state import DELETEALL, marker_state
 
 pytestmark = pytest.mark.ros
 
@@ -165,6 +166,54 @@ class Recorder:
         return None
 
 
+def _transform_msg(stamp, parent, child, T):
+    """A geometry_msgs/TransformStamped of the 4x4 transform ``T`` (parent <- child)."""
+    from geometry_msgs.msg import TransformStamped
+
+    ts = TransformStamped()
+    ts.header.stamp, ts.header.frame_id, ts.child_frame_id = stamp, parent, child
+    q = Rotation.from_matrix(T[:3, :3]).as_quat()
+    ts.transform.translation.x, ts.transform.translation.y, ts.transform.translation.z = T[:3, 3]
+    (
+        ts.transform.rotation.x,
+        ts.transform.rotation.y,
+        ts.transform.rotation.z,
+        ts.transform.rotation.w,
+    ) = q
+    return ts
+
+
+def _image_msg(stamp, fields):
+    """A sensor_msgs/Image of ``ImageFields`` in the camera frame."""
+    from sensor_msgs.msg import Image
+
+    msg = Image()
+    msg.header.stamp, msg.header.frame_id = stamp, CAMERA_FRAME
+    msg.height, msg.width, msg.encoding = fields.height, fields.width, fields.encoding
+    msg.is_bigendian, msg.step, msg.data = (
+        fields.is_bigendian,
+        fields.step,
+        fields.data.tobytes(),
+    )
+    return msg
+
+
+def _camera_info_msg(header, intrinsics):
+    """A sensor_msgs/CameraInfo of ``intrinsics`` with ``header``."""
+    from sensor_msgs.msg import CameraInfo
+
+    f = camera_info_fields(intrinsics)
+    info = CameraInfo()
+    info.header = header
+    info.height, info.width, info.distortion_model = (
+        f["height"],
+        f["width"],
+        f["distortion_model"],
+    )
+    info.D, info.K, info.R, info.P = (list(f[k]) for k in ("D", "K", "R", "P"))
+    return info
+
+
 class Robot:
     """Publishes camera images, camera_info and TF like a robot's drivers."""
 
@@ -181,41 +230,11 @@ class Robot:
         now = rospy.Time.now()
         self.static.sendTransform(
             [
-                self._ts(now, "map", "odom", T_MAP_ODOM),
-                self._ts(now, "base_footprint", "head_link", T_BASE_HEAD),
-                self._ts(now, "head_link", CAMERA_FRAME, T_HEAD_OPTICAL),
+                _transform_msg(now, "map", "odom", T_MAP_ODOM),
+                _transform_msg(now, "base_footprint", "head_link", T_BASE_HEAD),
+                _transform_msg(now, "head_link", CAMERA_FRAME, T_HEAD_OPTICAL),
             ]
         )
-
-    def _ts(self, stamp, parent, child, T):
-        from geometry_msgs.msg import TransformStamped
-
-        ts = TransformStamped()
-        ts.header.stamp, ts.header.frame_id, ts.child_frame_id = stamp, parent, child
-        q = Rotation.from_matrix(T[:3, :3]).as_quat()
-        ts.transform.translation.x, ts.transform.translation.y, ts.transform.translation.z = T[
-            :3, 3
-        ]
-        (
-            ts.transform.rotation.x,
-            ts.transform.rotation.y,
-            ts.transform.rotation.z,
-            ts.transform.rotation.w,
-        ) = q
-        return ts
-
-    def _image(self, stamp, fields):
-        from sensor_msgs.msg import Image
-
-        msg = Image()
-        msg.header.stamp, msg.header.frame_id = stamp, CAMERA_FRAME
-        msg.height, msg.width, msg.encoding = fields.height, fields.width, fields.encoding
-        msg.is_bigendian, msg.step, msg.data = (
-            fields.is_bigendian,
-            fields.step,
-            fields.data.tobytes(),
-        )
-        return msg
 
     def publish(
         self,
@@ -227,8 +246,6 @@ class Robot:
         tf_lead_s=0.05,
     ):
         """Publish TF for the frame's pose, then its images; returns the stamp (s)."""
-        from sensor_msgs.msg import CameraInfo
-
         stamp = self.rospy.Time.now()
         T_odom_base = (
             np.linalg.inv(T_MAP_ODOM)
@@ -237,22 +254,14 @@ class Robot:
         )
         for dt in (-0.02, 0.0):  # two samples: the lookup at the stamp needs no extrapolation
             t = stamp + self.rospy.Duration(dt)
-            self.tf.sendTransform(self._ts(t, "odom", "base_footprint", T_odom_base))
-        color = self._image(stamp, rgb_to_image(frame.color, color_encoding))
-        depth = self._image(stamp, depth_to_image(frame.depth_m, depth_encoding))
+            self.tf.sendTransform(_transform_msg(t, "odom", "base_footprint", T_odom_base))
+        color = _image_msg(stamp, rgb_to_image(frame.color, color_encoding))
+        depth = _image_msg(stamp, depth_to_image(frame.depth_m, depth_encoding))
         if corrupt == "encoding":
             color.encoding = "yuv422"
         elif corrupt == "size":
             depth.data = depth.data[: len(depth.data) // 2]
-        f = camera_info_fields(frame.intrinsics)
-        info = CameraInfo()
-        info.header = color.header
-        info.height, info.width, info.distortion_model = (
-            f["height"],
-            f["width"],
-            f["distortion_model"],
-        )
-        info.D, info.K, info.R, info.P = (list(f[k]) for k in ("D", "K", "R", "P"))
+        info = _camera_info_msg(color.header, frame.intrinsics)
         time.sleep(tf_lead_s)  # TF first, as a robot's TF runs ahead of its camera
         self.pub_info.publish(info)
         self.pub_color.publish(color)
@@ -378,10 +387,11 @@ def test_node_publishes_hazards_markers_and_alarms(node, sim_frames):
     assert rec.alarms[0]["world_frame"] == "map"
     assert abs(rec.alarms[0]["stamp"] - docs[1]["timestamp_s"]) < 1e-4  # the 2nd frame confirms
 
-    # Markers: a sphere and a label per live hazard, in the map frame, coloured by severity.
+    # Markers (what RViz shows, every array applied in order): a sphere and a label per
+    # live hazard, in the map frame, coloured by severity.
+    time.sleep(0.3)
     with rec.lock:
-        markers = rec.markers[-1].markers
-    assert markers[0].action == 3  # DELETEALL first: cleared hazards disappear
+        markers = list(marker_state(rec.markers).values())
     spheres = {m.id: m for m in markers if m.type == 2}  # SPHERE
     texts = {m.id: m for m in markers if m.type == 9}  # TEXT_VIEW_FACING
     live = docs[-1]["tracking"]["tracks"]
@@ -401,6 +411,56 @@ def test_node_publishes_hazards_markers_and_alarms(node, sim_frames):
     db.close()
     assert [k for k, _ in rows][:2] == ["appeared", "confirmed"]
     node["book_id"] = book_id
+
+
+#: A viewer in a process of its own (a new connection to ~markers; subscribers in one
+#: rospy process share theirs): prints the first MarkerArray it gets as JSON.
+LATE_VIEWER = r"""
+import json, sys
+from fallguard.ros.env import import_rospy
+rospy = import_rospy()
+from visualization_msgs.msg import MarkerArray
+rospy.init_node("late_viewer", anonymous=True)
+msg = rospy.wait_for_message(sys.argv[1], MarkerArray, timeout=float(sys.argv[2]))
+print(json.dumps([
+    [m.action, m.ns, m.id, m.type, m.text, [m.pose.position.x, m.pose.position.y,
+     m.pose.position.z], m.frame_locked]
+    for m in msg.markers
+]))
+"""
+
+
+def test_a_late_marker_subscriber_gets_the_whole_state(node):
+    """~markers' arrays hold changes, so it is not latched: a subscriber connecting while no
+    frame comes is sent the whole state (what a latched topic gave): a DELETEALL, then the
+    markers of every live track at its place, the same set the first subscriber holds."""
+    book_id = node.get("book_id")
+    assert book_id is not None, "needs test_node_publishes_hazards_markers_and_alarms"
+    rec = node["recorder"]
+    with rec.lock:
+        last = rec.hazards[-1]
+        drawn = marker_state(rec.markers)
+    env = {**os.environ, "PYTHONPATH": str(REPO / "src")}
+    out = subprocess.run(
+        [sys.executable, "-c", LATE_VIEWER, "/fallguard/markers", str(FRAME_TIMEOUT_S)],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=STARTUP_TIMEOUT_S,
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    markers = json.loads(out.stdout.strip().splitlines()[-1])
+    assert markers[0][0] == DELETEALL
+    assert all(m[0] == 0 and m[6] for m in markers[1:])  # ADD, frame-locked
+    live = {t["track_id"]: t for t in last["tracking"]["tracks"]}
+    assert {(m[1], m[2]) for m in markers[1:]} == set(drawn)
+    spheres = {m[2]: m for m in markers[1:] if m[3] == 2}
+    assert set(spheres) == set(live) and book_id in spheres
+    for tid, m in spheres.items():  # the JSON rounds to 0.1 mm
+        np.testing.assert_allclose(m[5], live[tid]["position_world"], atol=2e-4)
+    assert spheres[book_id][4] == "" and any(
+        m[4].startswith(f"#{book_id} ") for m in markers if m[3] == 9
+    )
 
 
 def test_node_survives_bad_messages(node, sim_frames):
@@ -486,8 +546,19 @@ def test_node_restart_reloads_live_hazards(node, sim_frames, rospy):
     )
     node["proc"] = proc
     node["logs"].append(log)
+    with rec.lock:
+        n_markers = len(rec.markers)
     _wait_connected(proc, log_path, robot.pub_color, robot.pub_depth, rec.subs[0])
     assert re.search(r"world frame map, [1-9][0-9]* live hazards", log_path.read_text())
+    # Before any frame: the restarted node sends the reloaded hazards' markers to the
+    # reconnected viewer (a whole state: DELETEALL first).
+    deadline = time.monotonic() + FRAME_TIMEOUT_S
+    while len(rec.markers) == n_markers and time.monotonic() < deadline:
+        time.sleep(0.05)
+    with rec.lock:
+        reloaded = rec.markers[n_markers]
+    assert reloaded.markers[0].action == DELETEALL
+    assert book_id in {m.id for m in reloaded.markers[1:] if m.type == 2}
     doc = rec.wait_for_frame(robot.publish(sim_frames[0]))
     assert doc is not None, log_path.read_text()[-3000:]
     live_before = {t["track_id"] for t in doc["tracking"]["tracks"]}
@@ -529,8 +600,9 @@ def test_node_clears_a_hazard_whose_place_is_seen_empty(node):
     assert book_id not in {t["track_id"] for t in docs[-1]["tracking"]["tracks"]}
     time.sleep(0.3)
     with rec.lock:
-        markers = rec.markers[-1].markers
-    assert markers[0].action == 3 and book_id not in {m.id for m in markers[1:]}
+        drawn = marker_state(rec.markers)  # what RViz shows, every array applied
+    assert book_id not in {i for _, i in drawn}
+    assert {i for _, i in drawn} == {t["track_id"] for t in docs[-1]["tracking"]["tracks"]}
     db = sqlite3.connect(node["db"])
     status = db.execute("SELECT status FROM hazards WHERE track_id = ?", (book_id,)).fetchone()
     kinds = [k for (k,) in db.execute("SELECT kind FROM events WHERE track_id = ?", (book_id,))]
@@ -611,3 +683,89 @@ def test_node_serves_the_foxglove_live_view(node, sim_frames, rospy):
         sub.unregister()
         _stop(proc)
         log.close()
+
+
+def test_unsubscribed_outputs_are_not_built(ros_env, rospy, sim_frames, tmp_path, monkeypatch):
+    """In this process, frames handed to the node directly: while nothing subscribes,
+    neither the hazards JSON text nor a marker is built; a subscriber that connects is sent
+    the whole marker state at once (no frame needed), then the changes, which applied in
+    order draw the live tracks; the hazards JSON goes out from then on."""
+    from std_msgs.msg import String
+    from visualization_msgs.msg import MarkerArray
+
+    from fallguard.output import scene_markers
+    from fallguard.ros.node import FallguardNode, NodeParams, build_pipeline
+
+    config = tmp_path / "fallguard.toml"
+    config.write_text(CONFIG_TOML)
+    # Frames of its own, posed by a TF edge of its own: the test graph's TF never mixes in.
+    params = NodeParams(
+        color_topic="/gate/color",
+        depth_topic="/gate/depth",
+        info_topic="/gate/camera_info",
+        world_frame="gate_map",
+        camera_frame="gate_camera",
+        config=str(config),
+        db_path=str(tmp_path / "hazards.db"),
+    )
+    pipeline, tracking = build_pipeline(params)
+    fg = FallguardNode(rospy, params, pipeline, tracking)
+    built, hazards_sent = [], []
+    specs = scene_markers.marker_specs
+    monkeypatch.setattr(scene_markers, "marker_specs", lambda *a: built.append(1) or specs(*a))
+    publish_hazards = fg.pub_hazards.publish
+    monkeypatch.setattr(
+        fg.pub_hazards, "publish", lambda m: hazards_sent.append(m) or publish_hazards(m)
+    )
+    subs = []
+
+    def process(i):
+        frame = sim_frames[i % len(sim_frames)]
+        stamp = rospy.Time(1_800_000_000 + i)
+        fg.tf_buffer.set_transform_static(
+            _transform_msg(stamp, "gate_map", "gate_camera", frame.T_world_camera), "test"
+        )
+        color = _image_msg(stamp, rgb_to_image(frame.color, "bgr8"))
+        fg._on_info(_camera_info_msg(color.header, frame.intrinsics))
+        fg.process(color, _image_msg(stamp, depth_to_image(frame.depth_m, "16UC1")))
+
+    def wait(ok, what):
+        deadline = time.monotonic() + FRAME_TIMEOUT_S
+        while not ok():
+            assert time.monotonic() < deadline, what
+            time.sleep(0.05)
+
+    try:
+        for i in range(3):
+            process(i)
+        assert fg.processed_frames == 3 and len(fg.hazard_map.tracks) > 0
+        assert built == [] and hazards_sent == []
+        got: list = []
+        subs.append(rospy.Subscriber(fg.pub_markers.resolved_name, MarkerArray, got.append))
+        subs.append(rospy.Subscriber(fg.pub_hazards.resolved_name, String, lambda m: None))
+        wait(lambda: bool(got), "a new subscriber got no markers")
+        wait(lambda: fg.pub_hazards.get_num_connections() > 0, "hazards not connected")
+        want = {(s.ns, s.id): s for s in specs(fg.hazard_map.tracks)}
+        assert got[0].markers[0].action == DELETEALL
+        assert set(marker_state(got[:1])) == set(want)
+        n_built = len(built)
+        for i in range(3, 6):
+            process(i)
+        assert len(built) - n_built == 3 and len(hazards_sent) == 3
+        want = {(s.ns, s.id): s for s in specs(fg.hazard_map.tracks)}
+        wait(lambda: set(marker_state(got)) == set(want), "the markers do not draw the tracks")
+        time.sleep(0.3)
+        for key, m in marker_state(got).items():
+            s = want[key]
+            assert m.header.frame_id == "gate_map" and m.text == s.text, key
+            p = m.pose.position
+            moved = np.linalg.norm(np.subtract([p.x, p.y, p.z], s.position_world_m))
+            assert moved <= params.markers_min_move_m, key
+    finally:
+        for sub in subs:
+            sub.unregister()
+        fg.shutdown()
+        for endpoint in (fg.sub_info, fg.sub_color.sub, fg.sub_depth.sub, fg.pub_hazards):
+            endpoint.unregister()
+        fg.pub_markers.unregister()
+        fg.pub_alarms.unregister()

@@ -62,6 +62,13 @@ class NodeTopics:
     tf_timeout_s: float = 0.1
     #: Seconds between repeats of one kind of warning.
     warn_throttle_s: float = 5.0
+    #: Seconds of image time between whole marker arrays (DELETEALL, then every marker);
+    #: the arrays in between hold only the markers that changed (a new subscriber is sent
+    #: the whole state at once).
+    markers_full_period_s: float = 1.0
+    #: A marker is sent again when its hazard moved more than this from where it was drawn
+    #: (its track's position is a running mean that wanders by millimetres every frame).
+    markers_min_move_m: float = 0.01
     #: Serve each processed frame over the Foxglove WebSocket protocol on 127.0.0.1: the
     #: channels of fallguard run --live (image, annotations, 3D hazards, transforms, JSON).
     live: bool = False

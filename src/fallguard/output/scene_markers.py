@@ -4,11 +4,14 @@
 coloured by severity, faint while tentative) and :func:`detection_specs` the content of
 a ``vision_msgs/Detection3D`` per detected hazard (class, score, world box, track id). A
 node copies these plain values into its ROS messages, so the ROS 1 and ROS 2 nodes draw
-the same thing.
+the same thing. :class:`MarkerStream` is what both nodes publish on their marker topic:
+the markers that changed, and now and then the whole state (:func:`marker_array`,
+:func:`marker_changes`).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -146,15 +149,16 @@ class MarkerMsgTypes:
 
 @dataclass
 class MarkerCache:
-    """The Marker messages of the last :func:`marker_array` call, kept by a node.
+    """The Marker messages sent by the last :func:`marker_array` or :func:`marker_changes`
+    calls, kept by a node.
 
     Building a message costs more than setting its fields, and setting a field costs more
     than comparing it: a cached Marker is refilled only where its spec changed.
     """
 
-    #: The DELETEALL that opens every array.
+    #: The DELETEALL that opens every whole array.
     delete_all: Any = None
-    #: (ns, id) -> (the spec last written, its Marker).
+    #: (ns, id) -> (the spec last sent, its Marker).
     markers: dict[tuple[str, int], tuple[MarkerSpec, Any]] = field(default_factory=dict)
 
 
@@ -176,6 +180,22 @@ def _fill(m: Any, s: MarkerSpec, kinds: dict[str, int], last: MarkerSpec | None)
         c.r, c.g, c.b, c.a = s.rgba
 
 
+def _new_marker(Marker: Any, s: MarkerSpec) -> Any:
+    """An ADD Marker of ``s``'s (ns, id), not yet filled.
+
+    Frame-locked: RViz transforms it into its fixed frame again on every update, so a
+    marker that is not sent again stays at its place in the world frame when the fixed
+    frame moves against it (``odom`` while localization corrects ``map``).
+    """
+    m = Marker(ns=s.ns, id=s.id, action=Marker.ADD, frame_locked=True)
+    m.pose.orientation.w = 1.0
+    return m
+
+
+def _kinds(Marker: Any) -> dict[str, int]:
+    return {"sphere": Marker.SPHERE, "text": Marker.TEXT_VIEW_FACING}
+
+
 def marker_array(
     specs: Sequence[MarkerSpec],
     stamp: Any,
@@ -192,7 +212,7 @@ def marker_array(
     The returned array shares those messages: publish it before the next call.
     """
     Marker = msg.marker
-    kinds = {"sphere": Marker.SPHERE, "text": Marker.TEXT_VIEW_FACING}
+    kinds = _kinds(Marker)
     header = msg.header(stamp=stamp, frame_id=frame_id)
     cache = cache if cache is not None else MarkerCache()
     if cache.delete_all is None:
@@ -206,10 +226,129 @@ def marker_array(
         key = (s.ns, s.id)
         last, m = previous.get(key, (None, None))
         if m is None:
-            m = Marker(ns=s.ns, id=s.id, action=Marker.ADD)
-            m.pose.orientation.w = 1.0
+            m = _new_marker(Marker, s)
         _fill(m, s, kinds, last)
         m.header = header
         markers.append(m)
         cache.markers[key] = (s, m)
     return out
+
+
+def _changed(s: MarkerSpec, last: MarkerSpec, min_move_m: float) -> bool:
+    """Whether ``s`` draws other than ``last``: moved by more than ``min_move_m``, or any
+    other field differs."""
+    if s == last:
+        return False
+    return (
+        s.kind != last.kind
+        or s.text != last.text
+        or s.rgba != last.rgba
+        or s.scale_m != last.scale_m
+        or math.dist(s.position_world_m, last.position_world_m) > min_move_m
+    )
+
+
+def marker_changes(
+    specs: Sequence[MarkerSpec],
+    stamp: Any,
+    frame_id: str,
+    msg: MarkerMsgTypes,
+    cache: MarkerCache,
+    min_move_m: float,
+) -> Any | None:
+    """A MarkerArray that turns the markers the ``cache`` holds (those sent) into ``specs``.
+
+    A DELETE per cached (ns, id) that ``specs`` lacks, then an ADD per spec that is new or
+    changed: moved more than ``min_move_m`` from where it was sent, or else different at
+    all; an unchanged marker is not sent again (RViz keeps a marker until it is deleted).
+    None when nothing changed. The cache then holds what a subscriber that applied every
+    array has: for an unchanged spec, the one sent before (so a slow drift is sent once it
+    adds up to ``min_move_m``). The changed Markers are the cache's messages, refilled:
+    publish the array before the next call.
+    """
+    Marker = msg.marker
+    previous = cache.markers
+    current: dict[tuple[str, int], tuple[MarkerSpec, Any]] = {}
+    changed = []
+    for s in specs:
+        key = (s.ns, s.id)
+        entry = previous.get(key)
+        if entry is not None and not _changed(s, entry[0], min_move_m):
+            current[key] = entry
+            continue
+        if entry is None:
+            m, last = _new_marker(Marker, s), None
+        else:
+            last, m = entry
+        _fill(m, s, _kinds(Marker), last)
+        current[key] = (s, m)
+        changed.append(m)
+    cache.markers = current
+    gone = [key for key in previous if key not in current]
+    if not changed and not gone:
+        return None
+    header = msg.header(stamp=stamp, frame_id=frame_id)
+    out = msg.marker_array()
+    markers = out.markers
+    for ns, marker_id in gone:
+        markers.append(Marker(header=header, ns=ns, id=marker_id, action=Marker.DELETE))
+    for m in changed:
+        m.header = header
+        markers.append(m)
+    return out
+
+
+class MarkerStream:
+    """The messages of a node's marker topic: each frame's changes, the whole state when due.
+
+    A processed frame's array (:meth:`frame`) holds only the markers that changed since
+    those sent (:func:`marker_changes`: new, moved by more than ``min_move_m``, restyled,
+    deleted), nothing when none did; it holds the whole state (DELETEALL, then every
+    marker: :func:`marker_array`) on the first frame, when the number of subscribers rose
+    (a newcomer has no markers yet) and ``full_period_s`` of image time after the last
+    whole one, so that a subscriber that lost an array (best effort, or a full queue) is
+    whole again then. While nothing subscribes, nothing is built. A subscriber that
+    applies every array in order holds each track's markers within ``min_move_m`` of its
+    position. :meth:`whole` is the current state for a subscriber that just connected.
+
+    Not thread-safe: the node calls it under the lock under which it updates the tracks.
+    """
+
+    def __init__(
+        self,
+        types: MarkerMsgTypes,
+        frame_id: str,
+        *,
+        full_period_s: float,
+        min_move_m: float,
+        style: MarkerStyle | None = None,
+    ) -> None:
+        self.types, self.frame_id = types, frame_id
+        self.full_period_s, self.min_move_m = full_period_s, min_move_m
+        self.style = style or MarkerStyle()
+        self.cache = MarkerCache()
+        self._subscribers = 0
+        self._last_whole_s: float | None = None
+
+    def frame(
+        self, tracks: Sequence[Track], stamp: Any, stamp_s: float, subscribers: int
+    ) -> Any | None:
+        """The MarkerArray to publish for a frame of image time ``stamp_s`` (``stamp``: its
+        ROS time) with these live ``tracks``, or None: no ``subscribers`` now (nothing is
+        built), or no marker changed."""
+        rose = subscribers > self._subscribers
+        self._subscribers = subscribers
+        if subscribers <= 0:
+            return None
+        specs = marker_specs(tracks, self.style)
+        last = self._last_whole_s
+        if rose or last is None or abs(stamp_s - last) >= self.full_period_s:
+            self._last_whole_s = stamp_s
+            return marker_array(specs, stamp, self.frame_id, self.types, self.cache)
+        return marker_changes(specs, stamp, self.frame_id, self.types, self.cache, self.min_move_m)
+
+    def whole(self, tracks: Sequence[Track], stamp: Any) -> Any:
+        """DELETEALL, then every marker of ``tracks``, in new messages (the arrays of
+        :meth:`frame` go on from the state sent before: this one is within ``min_move_m``
+        of it)."""
+        return marker_array(marker_specs(tracks, self.style), stamp, self.frame_id, self.types)

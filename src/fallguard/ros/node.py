@@ -11,12 +11,16 @@ Publishes
     ``~hazards`` std_msgs/String: JSON, the ``fallguard detect`` schema of the frame plus
     ``tracking`` (track id per hazard, live tracks, events);
     ``~markers`` visualization_msgs/MarkerArray: live tracked hazards in the world frame,
-    coloured by severity, with text labels;
+    coloured by severity, with text labels: the markers that changed, the whole state every
+    ``~markers_full_period_s`` and to each new subscriber when it connects (what a latched
+    topic gave; :class:`~fallguard.output.scene_markers.MarkerStream`);
     ``~alarms`` std_msgs/String: JSON, only new (confirmed) or raised ``high``/``critical``
     hazards, for a task executive to interrupt the current task.
 Serves (with ``~live``)
     the Foxglove channels of ``fallguard run --live`` on ``ws://127.0.0.1:~live_port``:
     each processed frame's image, annotations, 3D hazards and ``~hazards`` document.
+
+``~hazards`` and ``~markers`` are built only while something subscribes to them.
 
 Keeping up: the synchronizer callback only puts the pair into a one-slot buffer; a
 worker thread processes the newest pair and a pair it had no time for is dropped
@@ -54,15 +58,13 @@ from fallguard.output.node_core import (
     payload_text,
     run_worker,
 )
-from fallguard.output.scene_markers import (
-    MarkerCache,
-    MarkerMsgTypes,
-    marker_array,
-    marker_specs,
-)
+from fallguard.output.scene_markers import MarkerMsgTypes, MarkerStream
 from fallguard.ros.env import import_rospy
 from fallguard.runtime import tune_process
 from fallguard.tracking import HazardMap, HazardMapConfig, TrackedHazard
+
+#: Queue of ~markers per subscriber (each array holds changes: losing one matters).
+MARKERS_QUEUE_SIZE = 10
 
 log = logging.getLogger(__name__)
 
@@ -165,8 +167,8 @@ class FallguardNode:
         import message_filters
         import tf2_ros
         from sensor_msgs.msg import CameraInfo, Image
-        from std_msgs.msg import String
-        from visualization_msgs.msg import MarkerArray
+        from std_msgs.msg import Header, String
+        from visualization_msgs.msg import Marker, MarkerArray
 
         self.rospy = rospy
         self.params = params
@@ -181,13 +183,36 @@ class FallguardNode:
         self._info_lock = threading.Lock()
         self._camera = CameraFromInfo()
         self._slot = LatestSlot()
-        self._marker_cache = MarkerCache()  # Markers reused between frames
+        self._markers = MarkerStream(
+            MarkerMsgTypes(Header, Marker, MarkerArray),
+            params.world_frame,
+            full_period_s=params.markers_full_period_s,
+            min_move_m=params.markers_min_move_m,
+        )
+        #: Held while the tracks change and while an output is built from them (the worker
+        #: and the rospy thread of a new ~markers subscriber).
+        self._output_lock = threading.Lock()
+        #: Header stamp of the last processed frame (the stamp of a whole marker array).
+        self._last_stamp: Any = None
         self.live = LiveView.start(params, rospy.loginfo, rospy.logwarn, pipeline.semantic_map)
 
         self.tf_buffer = tf2_ros.Buffer(cache_time=rospy.Duration(30.0))
         self.tf_listener = tf2_ros.TransformListener(self.tf_buffer)
         self.pub_hazards = rospy.Publisher("~hazards", String, queue_size=5)
-        self.pub_markers = rospy.Publisher("~markers", MarkerArray, queue_size=2, latch=True)
+        # Not latched: the latched message would be the last changes only; a subscriber
+        # that connects is sent the whole state instead (_send_whole_markers).
+        outer = self
+
+        class _OnSubscribe(rospy.SubscribeListener):  # type: ignore[misc]
+            def peer_subscribe(self, topic: str, topic_publish: Any, peer_publish: Any) -> None:
+                outer._send_whole_markers(peer_publish)
+
+        self.pub_markers = rospy.Publisher(
+            "~markers",
+            MarkerArray,
+            queue_size=MARKERS_QUEUE_SIZE,
+            subscriber_listener=_OnSubscribe(),
+        )
         self.pub_alarms = rospy.Publisher("~alarms", String, queue_size=20)
 
         # Images are large: a big receive buffer so rospy does not fall behind on one.
@@ -229,6 +254,13 @@ class FallguardNode:
 
     def _on_pair(self, color_msg: Any, depth_msg: Any) -> None:
         self._slot.put((color_msg, depth_msg))
+
+    def _send_whole_markers(self, peer_publish: Any) -> None:
+        """Send a subscriber that just connected (only it) the whole marker state: the
+        node may get no frame for a while (a camera that stopped)."""
+        with self._output_lock:
+            stamp = self._last_stamp or self.rospy.Time.now()
+            peer_publish(self._markers.whole(self.hazard_map.tracks, stamp))
 
     # -- the worker ----------------------------------------------------------------------
 
@@ -282,8 +314,6 @@ class FallguardNode:
 
     def process(self, color_msg: Any, depth_msg: Any) -> dict[str, Any]:
         """Run one synchronized pair through the pipeline and publish; returns the payload."""
-        from std_msgs.msg import String
-
         started = time.perf_counter()
         camera_frame = self.params.camera_frame or color_msg.header.frame_id
         intrinsics = self._intrinsics()
@@ -297,12 +327,25 @@ class FallguardNode:
             self.params.depth_topic,
         )
         result = self.pipeline.process(frame, names=self.names)
-        update = self.hazard_map.update(result.hazards, frame, result.floor)
+        with self._output_lock:
+            update = self.hazard_map.update(result.hazards, frame, result.floor)
+            return self._publish(frame, result, update, color_msg.header.stamp, started)
+
+    def _publish(
+        self, frame: Frame, result: Any, update: Any, stamp: Any, started: float
+    ) -> dict[str, Any]:
+        """Publish a tracked frame (hazards, markers, alarms); returns the hazards payload.
+
+        ``update`` is the hazard map's ``HazardMapUpdate`` of the frame's hazards; ``started``
+        the ``time.perf_counter()`` when the frame's processing began.
+        """
+        from std_msgs.msg import String
+
         self.processed_frames += 1
         payload = hazards_payload(
             result.to_json(),
             update,
-            pose_known=T_world_camera is not None,
+            pose_known=frame.T_world_camera is not None,
             world_frame=self.params.world_frame,
             tracks=self.hazard_map.tracks,
             node={
@@ -312,11 +355,17 @@ class FallguardNode:
                 "latency_ms": round((time.perf_counter() - started) * 1000.0, 1),
             },
         )
-        self.pub_hazards.publish(String(data=payload_text(payload)))
-        self.pub_markers.publish(self.markers(self.hazard_map.tracks, color_msg.header.stamp))
+        # A message nobody subscribes to is not built (a new marker subscriber is sent the
+        # whole state when it connects).
+        self._last_stamp = stamp
+        if self.pub_hazards.get_num_connections() > 0:
+            self.pub_hazards.publish(String(data=payload_text(payload)))
+        markers = self.markers(self.hazard_map.tracks, stamp)
+        if markers is not None:
+            self.pub_markers.publish(markers)
         alarm = alarm_payload(
             update,
-            stamp_s=color_msg.header.stamp.to_sec(),
+            stamp_s=stamp.to_sec(),
             frame_id=frame.frame_id,
             world_frame=self.params.world_frame,
         )
@@ -335,13 +384,11 @@ class FallguardNode:
         return payload
 
     def markers(self, tracks: list[TrackedHazard], stamp: Any) -> Any:
-        """A MarkerArray: DELETEALL, then a sphere and a text label per live track."""
-        from std_msgs.msg import Header
-        from visualization_msgs.msg import Marker, MarkerArray
-
-        types = MarkerMsgTypes(Header, Marker, MarkerArray)
-        specs = marker_specs(tracks)
-        return marker_array(specs, stamp, self.params.world_frame, types, self._marker_cache)
+        """The frame's MarkerArray (the changes, or the whole state: a sphere and a text
+        label per live track, :class:`~fallguard.output.scene_markers.MarkerStream`), or
+        None: nothing subscribes (then nothing is built) or nothing changed."""
+        subscribers = self.pub_markers.get_num_connections()
+        return self._markers.frame(tracks, stamp, stamp.to_sec(), subscribers)
 
     def shutdown(self) -> None:
         self._stop.set()

@@ -22,7 +22,9 @@ waiting up to ``tf_timeout_s``).
 
 Publishes (stamped with the image stamp): ``~/hazards`` (std_msgs/String, the JSON of
 ``fallguard detect`` plus ``tracking`` and ``node``, as the ROS 1 node), ``~/alarms``
-(only new or raised high/critical hazards), ``~/markers`` (MarkerArray), ``~/detections``
+(only new or raised high/critical hazards), ``~/markers`` (MarkerArray: the markers that
+changed, the whole state every ``markers_full_period_s`` and to a new subscriber at once:
+:class:`~fallguard.output.scene_markers.MarkerStream`), ``~/detections``
 (vision_msgs/Detection3DArray, world frame, id = track id), ``~/hazard_costmap``
 (nav_msgs/OccupancyGrid, transient local) and ``/diagnostics``. The hazards JSON, the
 markers and the detections are built only while something subscribes to them.
@@ -64,12 +66,9 @@ from fallguard.output.node_core import (
 )
 from fallguard.output.scene_markers import (
     DetectionSpec,
-    MarkerCache,
     MarkerMsgTypes,
-    MarkerSpec,
+    MarkerStream,
     detection_specs,
-    marker_array,
-    marker_specs,
 )
 from fallguard.ros2.env import import_rclpy
 from fallguard.ros2.params import ParamSpec, specs_of, tables_from_values
@@ -77,6 +76,8 @@ from fallguard.ros2.sync import ApproximatePairer
 from fallguard.tracking import HazardMap, HazardMapConfig, TrackedHazard
 
 NODE_NAME = "fallguard"
+#: History depth of ~/markers (each array holds changes: losing one matters).
+MARKERS_QUEUE_DEPTH = 10
 
 
 @dataclass
@@ -220,7 +221,13 @@ class FallguardNode:
         self._costmap_published: tuple[float, list[tuple[int, int, int]]] | None = None
         self._slot = LatestSlot()
         self._live = LiveView()  # off until configured
-        self._marker_cache = MarkerCache()  # Markers reused between frames
+        #: The ~/markers arrays (made in configure).
+        self._markers: MarkerStream | None = None
+        #: Held while the tracks change and while an output is built from them (the worker
+        #: and the executor's matched callback of ~/markers).
+        self._output_lock = threading.Lock()
+        #: Header stamp of the last published frame (the stamp of a whole marker array).
+        self._last_stamp: Any = None
         #: Detection3D messages reused between frames, each with the spec it holds.
         self._detection_pool: list[tuple[DetectionSpec | None, Any]] = []
         self._pairer: ApproximatePairer | None = None
@@ -264,6 +271,7 @@ class FallguardNode:
         """Parameters -> settings; load the models, the rules and the history; publishers; TF."""
         from diagnostic_msgs.msg import DiagnosticArray
         from nav_msgs.msg import OccupancyGrid
+        from rclpy.event_handler import PublisherEventCallbacks
         from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
         from std_msgs.msg import String
         from tf2_msgs.msg import TFMessage
@@ -283,6 +291,16 @@ class FallguardNode:
         )
         tracking_config = HazardMapConfig.from_dict(tracking, "tracking parameters")
         self.costmap = HazardCostmap(CostmapConfig(**tables.pop("costmap", {})))
+        from std_msgs.msg import Header
+        from visualization_msgs.msg import Marker
+
+        self._markers = MarkerStream(
+            MarkerMsgTypes(Header, Marker, MarkerArray),
+            self.settings.world_frame,
+            full_period_s=self.settings.markers_full_period_s,
+            min_move_m=self.settings.markers_min_move_m,
+        )
+        self._last_stamp = None
         self._costmap_published = None
         base_dir = Path(self.config_file).parent if self.config_file else None
         config = PipelineConfig.from_dict(tables, "parameters", base_dir=base_dir)
@@ -306,7 +324,14 @@ class FallguardNode:
         self._pubs = {
             "hazards": n.create_lifecycle_publisher(String, "~/hazards", 5),
             "alarms": n.create_lifecycle_publisher(String, "~/alarms", 20),
-            "markers": n.create_lifecycle_publisher(MarkerArray, "~/markers", 2),
+            # Deeper than the others: an array lost from a full queue leaves a subscriber
+            # without those changes until the next whole array.
+            "markers": n.create_lifecycle_publisher(
+                MarkerArray,
+                "~/markers",
+                MARKERS_QUEUE_DEPTH,
+                event_callbacks=PublisherEventCallbacks(matched=self._on_markers_matched),
+            ),
             "detections": n.create_lifecycle_publisher(Detection3DArray, "~/detections", 5),
             "costmap": n.create_lifecycle_publisher(OccupancyGrid, "~/hazard_costmap", latched),
             "diagnostics": n.create_lifecycle_publisher(DiagnosticArray, "/diagnostics", 5),
@@ -398,6 +423,18 @@ class FallguardNode:
     def _on_info(self, msg: Any) -> None:
         with self._info_lock:
             self._info = msg
+
+    def _on_markers_matched(self, status: Any) -> None:
+        """A new ~/markers subscriber: send the whole marker state now (the node may get
+        no frame for a while: a camera that stopped), not only with the next frame."""
+        pub = self._pubs.get("markers")
+        if status.current_count_change <= 0 or pub is None or not pub.is_activated:
+            return
+        with self._output_lock:
+            if self.hazard_map is None or self._markers is None:
+                return
+            stamp = self._last_stamp or self.node.get_clock().now().to_msg()
+            pub.publish(self._markers.whole(self.hazard_map.tracks, stamp))
 
     def _on_image(self, stream: int, msg: Any) -> None:
         if self._pairer is None:
@@ -523,8 +560,9 @@ class FallguardNode:
         frame = self.to_frame(color_msg, depth_msg)
         result = self.pipeline.process(frame, names=self.names)
         assert self.hazard_map is not None  # set by configure
-        update = self.hazard_map.update(result.hazards, frame, result.floor)
-        return self.publish_result(received_s, frame, result, update, color_msg.header)
+        with self._output_lock:
+            update = self.hazard_map.update(result.hazards, frame, result.floor)
+            return self.publish_result(received_s, frame, result, update, color_msg.header)
 
     def publish_result(
         self, received_s: float, frame: Frame, result: Any, update: Any, header: Any
@@ -556,12 +594,15 @@ class FallguardNode:
         )
         pubs = self._pubs
         stamp = header.stamp
-        # A message nobody subscribes to is not built (each is self-contained: a late
-        # subscriber gets whole ones). The costmap is latched: a late one gets the last.
+        # A message nobody subscribes to is not built (hazards and detections are whole
+        # messages; a new marker subscriber is sent the whole state). The costmap is
+        # latched: a late subscriber gets the last.
+        self._last_stamp = stamp
         if self._subscribed("hazards"):
             pubs["hazards"].publish(String(data=payload_text(payload)))
-        if self._subscribed("markers"):
-            pubs["markers"].publish(self.markers(marker_specs(tracks), stamp))
+        markers = self.markers(tracks, stamp, frame.timestamp_s)
+        if markers is not None:
+            pubs["markers"].publish(markers)
         if self._subscribed("detections"):
             specs = detection_specs(result.hazards, update.track_ids)
             pubs["detections"].publish(self.detections(specs, stamp))
@@ -595,13 +636,13 @@ class FallguardNode:
 
         return Header(stamp=stamp, frame_id=self.settings.world_frame)
 
-    def markers(self, specs: list[MarkerSpec], stamp: Any) -> Any:
-        """A MarkerArray in the world frame: DELETEALL, then the specs."""
-        from std_msgs.msg import Header
-        from visualization_msgs.msg import Marker, MarkerArray
-
-        types = MarkerMsgTypes(Header, Marker, MarkerArray)
-        return marker_array(specs, stamp, self.settings.world_frame, types, self._marker_cache)
+    def markers(self, tracks: list[TrackedHazard], stamp: Any, stamp_s: float) -> Any:
+        """The frame's MarkerArray in the world frame (the changes, or the whole state:
+        :class:`~fallguard.output.scene_markers.MarkerStream`), or None: nothing
+        subscribes (then nothing is built) or nothing changed."""
+        assert self._markers is not None  # configured
+        subscribers = self._pubs["markers"].get_subscription_count()
+        return self._markers.frame(tracks, stamp, stamp_s, subscribers)
 
     def detections(self, specs: list[DetectionSpec], stamp: Any) -> Any:
         """A Detection3DArray in the world frame: class, score, box, id = track id.

@@ -540,14 +540,12 @@ def test_node_restart_reloads_live_hazards(node, sim_frames, rospy):
     rec, robot = node["recorder"], node["robot"]
     _stop(node["proc"])
     with rec.lock:
-        n_alarms = len(rec.alarms)
+        n_alarms, n_markers = len(rec.alarms), len(rec.markers)
     proc, log_path, log = _launch(
         node["work"], "restart", f"db_path:={node['db']}", f"config:={node['config']}"
     )
     node["proc"] = proc
     node["logs"].append(log)
-    with rec.lock:
-        n_markers = len(rec.markers)
     _wait_connected(proc, log_path, robot.pub_color, robot.pub_depth, rec.subs[0])
     assert re.search(r"world frame map, [1-9][0-9]* live hazards", log_path.read_text())
     # Before any frame: the restarted node sends the reloaded hazards' markers to the

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -15,6 +16,7 @@ from fallguard.output.schema import (
     detections_to_json,
     evidence_from_json,
     evidence_to_json,
+    hazard_to_json,
     parse_detections,
 )
 from fallguard.vocab.hazard import (
@@ -242,3 +244,42 @@ def test_evidence_is_the_details_object_and_back(evidence: HazardEvidence, keys)
     details = json.loads(json.dumps(evidence_to_json(evidence), allow_nan=False))
     assert list(details) == keys
     assert evidence_from_json(details) == evidence
+
+
+@pytest.mark.parametrize(
+    ("value", "text"),
+    [
+        (0.123456789, "0.123457"),
+        (float("inf"), "null"),
+        (float("-inf"), "null"),
+        (float("nan"), "null"),
+        (-0.0, "-0.0"),
+        (np.float32(0.25), "0.25"),
+        (np.float64(1e-9), "0.0"),
+        (np.int64(3), "3"),
+        (2, "2"),  # an int stays an int
+        (True, "true"),
+        (None, "null"),
+        ((1.23456789, float("nan"), 2), "[1.234568, null, 2]"),
+        ([np.float32(0.5), None], "[0.5, null]"),
+        (np.array([0.1, np.inf]), "[0.1, null]"),
+    ],
+)
+def test_evidence_numbers_are_rounded_to_6_digits_and_non_finite_is_null(value, text):
+    """Every kind of value a details field holds, as the document writes it."""
+    evidence = HazardEvidence(rule="r", label_rule="l", top_height_m=value)
+    assert json.dumps(evidence_to_json(evidence)["top_height_m"]) == text
+
+
+@pytest.mark.parametrize(
+    ("vector", "text"),
+    [
+        ((1.23456, 2.0, 3.00004), "[1.2346, 2.0, 3.0]"),
+        ((float("nan"), float("inf"), None), "[null, null, null]"),
+        (np.array([0.5, -0.25, 7.0], np.float32), "[0.5, -0.25, 7.0]"),
+    ],
+)
+def test_hazard_vectors_are_rounded_to_4_digits_and_non_finite_is_null(vector, text):
+    cat = dataclasses.replace(_hazards()[0][0], position_world_m=vector)
+    doc = hazard_to_json(cat)
+    assert json.dumps(doc["position_world"]) == text

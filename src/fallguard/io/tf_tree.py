@@ -222,10 +222,11 @@ class TfBuffer:
         outside a dynamic edge's samples (beyond the extrapolation tolerance).
         """
         target, source = _normalize_frame(target), _normalize_frame(source)
-        known = self.frames
         for name in (target, source):
-            if name not in known:
-                listing = ", ".join(sorted(known)) or "none"
+            # A child is a key; a root only a parent (the set of every frame is made only
+            # for the error: a live node looks up every frame).
+            if name not in self._edges and all(e.parent != name for e in self._edges.values()):
+                listing = ", ".join(sorted(self.frames)) or "none"
                 raise TfLookupError(f"frame {name!r} is not in the TF tree (frames: {listing})")
         if target == source:
             return np.eye(4)

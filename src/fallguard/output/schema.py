@@ -11,7 +11,6 @@ The typed fields of :class:`~fallguard.vocab.hazard.Hazard` map to the document'
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
@@ -37,13 +36,16 @@ def _num(v: Any, digits: int = 4) -> float | None:
     if v is None:
         return None
     f = float(v)
-    return round(f, digits) if math.isfinite(f) else None
+    # f - f is 0.0 exactly for a finite f, NaN for inf and NaN (math.isfinite without the
+    # call: every number of every frame's document passes here).
+    return round(f, digits) if f - f == 0.0 else None
 
 
 def _vec(v: Any, digits: int = 4) -> list[float | None] | None:
     if v is None:
         return None
-    return [_num(x, digits) for x in v]
+    # As _num per element, inlined.
+    return [None if x is None or (f := float(x)) - f != 0.0 else round(f, digits) for x in v]
 
 
 def _jsonable(v: Any) -> Any:
@@ -51,9 +53,13 @@ def _jsonable(v: Any) -> Any:
     # The plain types first (most values; a robot node encodes every frame).
     t = type(v)
     if t is float:
-        return _num(v, 6)
+        return round(v, 6) if v - v == 0.0 else None
     if t is str or t is int or t is bool or v is None:
         return v
+    if t is tuple or t is list:
+        return [
+            (round(x, 6) if x - x == 0.0 else None) if type(x) is float else _jsonable(x) for x in v
+        ]
     if isinstance(v, dict):
         return {str(k): _jsonable(x) for k, x in v.items()}
     if isinstance(v, list | tuple):
@@ -77,32 +83,35 @@ def evidence_to_json(ev: HazardEvidence) -> dict[str, Any]:
     (``depth_ids``, ``classifier_labels``, ``classifier_guess``) when it saw the object,
     ``rejected_labels`` when a label was refuted, ``parts`` for a pile, ``person`` when
     the pose model found a person on it."""
+    j = _jsonable  # each value as the whole dict would convert it, in one pass
     out: dict[str, Any] = {
-        "rule": ev.rule,
-        "label_rule": ev.label_rule,
-        "top_height_m": ev.top_height_m,
-        "support_height_m": ev.support_height_m,
-        "position_camera_rgb": ev.position_camera_rgb_m,
-        "position_camera_depth": ev.position_camera_depth_m,
-        "min_detectable_height_m": ev.min_detectable_height_m,
+        "rule": j(ev.rule),
+        "label_rule": j(ev.label_rule),
+        "top_height_m": j(ev.top_height_m),
+        "support_height_m": j(ev.support_height_m),
+        "position_camera_rgb": j(ev.position_camera_rgb_m),
+        "position_camera_depth": j(ev.position_camera_depth_m),
+        "min_detectable_height_m": j(ev.min_detectable_height_m),
     }
-    optional: dict[str, Any] = {
-        "localization": ev.localization,
-        "detector_label": ev.detector_label,
-        "detector_score": ev.detector_score,
-        "depth_ids": ev.depth_ids,
-        "classifier_labels": None
-        if ev.classifier_labels is None
-        else [vars(c) for c in ev.classifier_labels],
-        "classifier_guess": None if ev.classifier_guess is None else vars(ev.classifier_guess),
-        "rejected_labels": [vars(r) for r in ev.rejected_labels] or None,
-        "parts": list(ev.parts) or None,
-        "name_from_thing": ev.name_from_thing,
-        "person": None if ev.person is None else person_to_json(ev.person),
-    }
-    out.update({k: v for k, v in optional.items() if v is not None})
-    plain: dict[str, Any] = _jsonable(out)
-    return plain
+    optional = (
+        ("localization", ev.localization),
+        ("detector_label", ev.detector_label),
+        ("detector_score", ev.detector_score),
+        ("depth_ids", ev.depth_ids),
+        (
+            "classifier_labels",
+            None if ev.classifier_labels is None else [vars(c) for c in ev.classifier_labels],
+        ),
+        ("classifier_guess", None if ev.classifier_guess is None else vars(ev.classifier_guess)),
+        ("rejected_labels", [vars(r) for r in ev.rejected_labels] or None),
+        ("parts", list(ev.parts) or None),
+        ("name_from_thing", ev.name_from_thing),
+        ("person", None if ev.person is None else person_to_json(ev.person)),
+    )
+    for key, value in optional:
+        if value is not None:
+            out[key] = j(value)
+    return out
 
 
 def person_to_json(p: PersonEvidence) -> dict[str, Any]:

@@ -9,8 +9,10 @@ messages are missing (``tools/install_ros2.sh``, run by ``make test``, installs 
 
 from __future__ import annotations
 
+import gc
 import json
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -348,6 +350,19 @@ def test_missing_camera_info_is_warned_and_survived(graph, recordings):
         assert time.monotonic() < deadline, graph["log"].read_text()[-2000:]
         time.sleep(0.1)
     assert graph["out"].docs() == {} and graph["proc"].poll() is None
+
+
+def test_the_node_process_is_tuned_once_the_models_are_loaded(graph):
+    """``python -m fallguard.ros2`` owns its process: fallguard.runtime.tune_process runs
+    at the end of configure (the gc freeze then covers the loaded models)."""
+    from fallguard.runtime import HEAP_TOP_PAD_BYTES
+
+    text = graph["log"].read_text()
+    found = re.search(r"malloc top pad (\d+) bytes, (\d+) objects frozen for the gc", text)
+    assert found is not None, text[-3000:]
+    assert text.index("fallguard: configured") < found.start()
+    assert int(found[1]) == HEAP_TOP_PAD_BYTES  # glibc: the pad was accepted
+    assert int(found[2]) > 10_000  # the modules and models alive then
 
 
 def test_played_recordings_give_the_hazards_of_fallguard_run(graph, recordings):
@@ -724,5 +739,46 @@ def test_markers_go_as_changes_and_a_new_subscriber_gets_the_whole_state(rclpy, 
         executor.shutdown()
         spinner.join(timeout=5.0)
         viewer.destroy_node()
+        fg.cleanup()
+        fg.node.destroy_node()
+
+
+@pytest.mark.parametrize("tune", [False, True], ids=["library", "owns the process"])
+def test_configure_tunes_the_process_only_when_asked(rclpy, tmp_path, monkeypatch, tune):
+    """``tune_process=True`` (what main builds): tuned after the pipeline is built, at each
+    configure; a node built into another application leaves the process alone."""
+    from rclpy.lifecycle import TransitionCallbackReturn
+    from rclpy.parameter import Parameter
+
+    import fallguard.pipeline
+    import fallguard.runtime
+    from fallguard.ros2.node import FallguardNode
+
+    calls: list[str] = []
+    real_init = fallguard.pipeline.Pipeline.__init__
+
+    def pipeline_init(self, *args, **kwargs):
+        real_init(self, *args, **kwargs)
+        calls.append("pipeline")
+
+    def tune_process(**_):
+        calls.append("tune")
+        return fallguard.runtime.ProcessTuning(heap_pad_bytes=0, frozen_objects=0)
+
+    monkeypatch.setattr(fallguard.pipeline.Pipeline, "__init__", pipeline_init)
+    monkeypatch.setattr(fallguard.runtime, "tune_process", tune_process)
+    db = Parameter("node.db_path", value=str(tmp_path / "hazards.db"))
+    fg = FallguardNode(
+        rclpy, f"fallguard_tune_{int(tune)}", tune_process=tune, parameter_overrides=[db]
+    )
+    try:
+        for _ in range(2):  # configure, cleanup, configure again: the new models too
+            assert fg.node.trigger_configure() == TransitionCallbackReturn.SUCCESS
+            gc.freeze()  # as the real tune_process: the cleanup unfreezes when tuning
+            assert fg.node.trigger_cleanup() == TransitionCallbackReturn.SUCCESS
+            assert (gc.get_freeze_count() == 0) == tune
+            gc.unfreeze()
+        assert calls == ["pipeline", "tune"] * 2 if tune else ["pipeline"] * 2
+    finally:
         fg.cleanup()
         fg.node.destroy_node()

@@ -166,7 +166,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     with tempfile.TemporaryDirectory() as tmp:
         rclpy.init(args=["bench", "--ros-args", "-p", f"node.db_path:={tmp}/bench.db"])
         try:
-            fg = FallguardNode(rclpy, "fallguard_bench")
+            # Tuned as `fallguard ros2` tunes its node (the gc freeze after the models).
+            fg = FallguardNode(rclpy, "fallguard_bench", tune_process=True)
             fg.node.trigger_configure()
             fg.node.trigger_activate()
             fg.deactivate()  # the worker: this benchmark calls the steps itself

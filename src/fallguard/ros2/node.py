@@ -33,11 +33,18 @@ Service ``~/enable`` (std_srvs/SetBool): while disabled, pairs are counted and d
 
 Newest frame only: a pair the worker had no time for is dropped, never queued. A bad
 message is logged (one line per kind every ``warn_throttle_s``) and skipped.
+
+A node built with ``tune_process=True`` (what :func:`main`, the entry point of ``fallguard
+ros2`` and ``python -m fallguard.ros2``, builds: the node owns its process) applies
+:func:`fallguard.runtime.tune_process` at the end of each configure, once the models are
+loaded, as the ROS 1 node does (cleanup unfreezes the collector again, so that the freed
+models are collected); a node built into another application leaves the process as it is.
 """
 
 from __future__ import annotations
 
 import array
+import gc
 import math
 import threading
 import time
@@ -47,6 +54,7 @@ from typing import Any
 
 import numpy as np
 
+from fallguard import runtime
 from fallguard.errors import InputError
 from fallguard.frame import CameraIntrinsics, Frame
 from fallguard.io.ros_image import frame_from_stamped_msgs
@@ -70,6 +78,7 @@ from fallguard.output.scene_markers import (
     MarkerStream,
     detection_specs,
 )
+from fallguard.ros2.cdr import detection3d_array_cdr
 from fallguard.ros2.env import import_rclpy
 from fallguard.ros2.params import ParamSpec, specs_of, tables_from_values
 from fallguard.ros2.sync import ApproximatePairer
@@ -128,7 +137,14 @@ def _stamp_s(stamp: Any) -> float:
 class FallguardNode:
     """Builds the rclpy LifecycleNode; holds the state the callbacks and the worker share."""
 
-    def __init__(self, rclpy: Any, node_name: str = NODE_NAME, **node_kwargs: Any) -> None:
+    def __init__(
+        self,
+        rclpy: Any,
+        node_name: str = NODE_NAME,
+        *,
+        tune_process: bool = False,
+        **node_kwargs: Any,
+    ) -> None:
         from rcl_interfaces.msg import (
             FloatingPointRange,
             IntegerRange,
@@ -138,6 +154,8 @@ class FallguardNode:
         from rclpy.parameter import Parameter
 
         self.rclpy = rclpy
+        #: Tune the process (:func:`fallguard.runtime.tune_process`) after each configure.
+        self.tune_process = tune_process
         outer = self
 
         class _Node(LifecycleNode):
@@ -228,8 +246,6 @@ class FallguardNode:
         self._output_lock = threading.Lock()
         #: Header stamp of the last published frame (the stamp of a whole marker array).
         self._last_stamp: Any = None
-        #: Detection3D messages reused between frames, each with the spec it holds.
-        self._detection_pool: list[tuple[DetectionSpec | None, Any]] = []
         self._pairer: ApproximatePairer | None = None
         self._worker: threading.Thread | None = None
         self._stop = threading.Event()
@@ -367,6 +383,13 @@ class FallguardNode:
             f"fallguard: configured; world frame {self.settings.world_frame}, "
             f"{len(self.hazard_map.tracks)} live hazards in {tracking_config.db_path}"
         )
+        if self.tune_process:
+            # Last: the gc freeze covers the models, the publishers and the history.
+            tuning = runtime.tune_process()
+            self.log.info(
+                f"fallguard: malloc top pad {tuning.heap_pad_bytes} bytes, "
+                f"{tuning.frozen_objects} objects frozen for the gc"
+            )
 
     def activate(self) -> None:
         from rclpy.qos import QoSProfile, qos_profile_sensor_data
@@ -411,6 +434,10 @@ class FallguardNode:
             self.hazard_map.store.close()
         self.pipeline = self.names = self.hazard_map = self.costmap = None
         self.model_state = "not loaded"
+        if self.tune_process:
+            # The freed pipeline was frozen with the rest: back within the collector's
+            # reach (its reference cycles would never be freed), refrozen at configure.
+            gc.unfreeze()
 
     # -- callbacks (executor thread): keep them tiny ------------------------------------
 
@@ -644,44 +671,11 @@ class FallguardNode:
         subscribers = self._pubs["markers"].get_subscription_count()
         return self._markers.frame(tracks, stamp, stamp_s, subscribers)
 
-    def detections(self, specs: list[DetectionSpec], stamp: Any) -> Any:
-        """A Detection3DArray in the world frame: class, score, box, id = track id.
-
-        The Detection3D messages are kept from frame to frame and refilled where their
-        spec changed (building one costs more than setting its fields, setting one more
-        than comparing it).
-        """
-        from vision_msgs.msg import Detection3D, Detection3DArray, ObjectHypothesisWithPose
-
-        header = self._header(stamp)
-        pool = self._detection_pool
-        while len(pool) < len(specs):
-            d = Detection3D()
-            d.bbox.center.orientation.w = 1.0
-            hyp = ObjectHypothesisWithPose()
-            hyp.pose.pose = d.bbox.center  # the same pose object: written once
-            d.results.append(hyp)
-            pool.append((None, d))
-        out = Detection3DArray(header=header)
-        for i, s in enumerate(specs):
-            last, d = pool[i]
-            d.header = header
-            if last is None or s.id != last.id:
-                d.id = s.id
-            if last is None or s.center_world_m != last.center_world_m:
-                p = d.bbox.center.position
-                p.x, p.y, p.z = s.center_world_m
-            if last is None or s.size_m != last.size_m:
-                size = d.bbox.size
-                size.x, size.y, size.z = s.size_m
-            hypothesis = d.results[0].hypothesis
-            if last is None or s.class_id != last.class_id:
-                hypothesis.class_id = s.class_id
-            if last is None or s.score != last.score:
-                hypothesis.score = s.score
-            pool[i] = (s, d)
-            out.detections.append(d)
-        return out
+    def detections(self, specs: list[DetectionSpec], stamp: Any) -> bytes:
+        """The serialized Detection3DArray in the world frame: class, score, box, id =
+        track id (:func:`~fallguard.ros2.cdr.detection3d_array_cdr`; packing the bytes
+        costs less than rclpy converting the message)."""
+        return detection3d_array_cdr(specs, stamp.sec, stamp.nanosec, self.settings.world_frame)
 
     def occupancy_grid(self, tracks: list[TrackedHazard], stamp_s: float, stamp: Any) -> Any:
         """The hazard costmap of the live tracks, or None when it need not be published.
@@ -756,7 +750,8 @@ def main(argv: list[str] | None = None) -> int:
 
     ``argv`` are ROS arguments (``--ros-args -p name:=value --params-file f.yaml -r
     from:=to``). With ``--autostart`` (the default) the node configures and activates
-    itself; ``--no-autostart`` leaves it unconfigured for a lifecycle manager.
+    itself; ``--no-autostart`` leaves it unconfigured for a lifecycle manager. The node
+    owns the process: it is tuned at each configure (``tune_process``).
     """
     import sys
 
@@ -768,7 +763,7 @@ def main(argv: list[str] | None = None) -> int:
 
     rclpy.init(args=["fallguard", *argv])
     try:
-        fg = FallguardNode(rclpy)
+        fg = FallguardNode(rclpy, tune_process=True)
     except InputError as exc:
         print(f"fallguard ros2: error: {exc}", file=sys.stderr)
         rclpy.try_shutdown()

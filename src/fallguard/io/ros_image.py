@@ -123,22 +123,19 @@ def image_to_depth_m(
     dtype = np.dtype((">" if is_bigendian else "<") + kind)
     rows = _rows(source, data, height, width, step, dtype.itemsize)
     values = np.ascontiguousarray(rows).view(dtype).reshape(height, width)
-    # To float32, then scaled in place: the same bits as one casting multiply, faster (the
-    # ROS node converts every frame; `fallguard bench ros2` times it). Metres need no scale.
-    depth_m: np.ndarray = values.astype(np.float32)
-    if to_m != 1.0:
-        depth_m *= np.float32(to_m)
+    # One pass to metres in float32 (the ROS node converts every frame).
+    depth_m: np.ndarray = np.multiply(values, np.float32(to_m), dtype=np.float32)
     if dtype.kind == "u":  # integers: only 0 is invalid
-        # Counted on the values themselves (no mask made for a frame without holes).
-        count = values.size - np.count_nonzero(values)
-        if 0 < count < values.size * _SCATTER_MAX_SHARE:
-            depth_m[values == 0] = np.nan
+        invalid = values == 0
+        count = np.count_nonzero(invalid)
+        if count < invalid.size * _SCATTER_MAX_SHARE:
+            depth_m[invalid] = np.nan
         elif count:
             # 0 became +0.0 (all bits clear): OR-ing NaN's bits into those pixels gives
             # NaN there and leaves the others alone, in dense passes whose cost does not
             # grow with the holes (a boolean-mask store's does: 3x as much at 15 %).
             bits = depth_m.view(np.uint32)
-            np.bitwise_or(bits, np.multiply(values == 0, _NAN_BITS, dtype=np.uint32), out=bits)
+            np.bitwise_or(bits, np.multiply(invalid, _NAN_BITS, dtype=np.uint32), out=bits)
     else:
         depth_m[~np.isfinite(depth_m) | (depth_m <= 0)] = np.nan
     return depth_m

@@ -26,36 +26,22 @@ def ros():
     except Ros2UnavailableError as exc:
         pytest.skip(str(exc))
     from rclpy.serialization import deserialize_message, serialize_message
-    from std_msgs.msg import Header
-    from vision_msgs.msg import Detection3D, Detection3DArray, ObjectHypothesisWithPose
+    from vision_msgs.msg import Detection3DArray
 
     return {
         "serialize": serialize_message,
         "deserialize": deserialize_message,
-        "Header": Header,
-        "Detection3D": Detection3D,
         "Detection3DArray": Detection3DArray,
-        "Hypothesis": ObjectHypothesisWithPose,
     }
 
 
 def _message(ros, specs, sec, nanosec, frame_id):
-    """The Detection3DArray the node publishes, built field by field with rclpy."""
-    header = ros["Header"](frame_id=frame_id)
-    header.stamp.sec, header.stamp.nanosec = sec, nanosec
-    out = ros["Detection3DArray"](header=header)
-    for s in specs:
-        d = ros["Detection3D"](header=header, id=s.id)
-        p = d.bbox.center.position
-        p.x, p.y, p.z = s.center_world_m
-        d.bbox.center.orientation.w = 1.0
-        d.bbox.size.x, d.bbox.size.y, d.bbox.size.z = s.size_m
-        hyp = ros["Hypothesis"]()
-        hyp.hypothesis.class_id, hyp.hypothesis.score = s.class_id, s.score
-        hyp.pose.pose = d.bbox.center
-        d.results.append(hyp)
-        out.detections.append(d)
-    return out
+    """The Detection3DArray the node publishes as a message (on another rmw)."""
+    from builtin_interfaces.msg import Time
+
+    from fallguard.ros2.node import detections_message
+
+    return detections_message(specs, Time(sec=sec, nanosec=nanosec), frame_id)
 
 
 # Frame names of each length mod 4 (and none): every alignment of what follows them.
@@ -85,3 +71,22 @@ def test_a_detection_holds_the_spec_in_the_world_frame(ros):
     (hyp,) = d.results
     assert (hyp.hypothesis.class_id, hyp.hypothesis.score) == ("book/paper", 0.476)
     assert hyp.pose.pose == c and not any(hyp.pose.covariance)
+
+
+def test_the_node_packs_where_the_rmw_writes_plain_cdr_and_else_sends_messages(ros):
+    from types import SimpleNamespace
+
+    from builtin_interfaces.msg import Time
+
+    from fallguard.ros2.node import FallguardNode, packing_matches_rmw
+
+    assert packing_matches_rmw()  # rmw_fastrtps, the wheels' middleware
+    stamp = Time(sec=3, nanosec=4)
+    node = SimpleNamespace(settings=SimpleNamespace(world_frame="odom"), pack_detections=True)
+    packed = FallguardNode.detections(node, SPECS, stamp)
+    assert isinstance(packed, bytes)
+    node.pack_detections = False
+    msg = FallguardNode.detections(node, SPECS, stamp)
+    assert isinstance(msg, ros["Detection3DArray"])
+    assert ros["deserialize"](packed, ros["Detection3DArray"]) == msg
+    assert [d.id for d in msg.detections] == ["7", "", "123"]

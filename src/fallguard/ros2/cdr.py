@@ -11,7 +11,9 @@ alignment padding, zero here and left as it was in rclpy's buffer
 The encoding is plain CDR, little-endian (as rmw_fastrtps serializes ROS 2 messages): a
 4-byte encapsulation header, then the fields in order, each number aligned to its size
 counted from after the header, a string as a uint32 length (with its terminating NUL) and
-its UTF-8 bytes and NUL, a sequence as a uint32 count and its items.
+its UTF-8 bytes and NUL, a sequence as a uint32 count and its items. The node checks at
+configure that its rmw writes this encoding (``fallguard.ros2.node.packing_matches_rmw``)
+and publishes messages where it does not.
 """
 
 from __future__ import annotations

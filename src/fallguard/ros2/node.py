@@ -83,6 +83,7 @@ from fallguard.ros2.env import import_rclpy
 from fallguard.ros2.params import ParamSpec, specs_of, tables_from_values
 from fallguard.ros2.sync import ApproximatePairer
 from fallguard.tracking import HazardMap, HazardMapConfig, TrackedHazard
+from fallguard.vocab.hazard import Severity
 
 NODE_NAME = "fallguard"
 #: History depth of ~/markers (each array holds changes: losing one matters).
@@ -134,6 +135,48 @@ def _stamp_s(stamp: Any) -> float:
     return float(stamp.sec + stamp.nanosec * 1e-9)
 
 
+def detections_message(specs: list[DetectionSpec], stamp: Any, frame_id: str) -> Any:
+    """The Detection3DArray of ``specs`` as an rclpy message (what
+    :func:`~fallguard.ros2.cdr.detection3d_array_cdr` packs): class, score, box, id = track
+    id; the hypothesis' pose is the box centre."""
+    from std_msgs.msg import Header
+    from vision_msgs.msg import Detection3D, Detection3DArray, ObjectHypothesisWithPose
+
+    header = Header(stamp=stamp, frame_id=frame_id)
+    out = Detection3DArray(header=header)
+    for s in specs:
+        d = Detection3D(header=header, id=s.id)
+        center = d.bbox.center
+        center.position.x, center.position.y, center.position.z = s.center_world_m
+        center.orientation.w = 1.0
+        d.bbox.size.x, d.bbox.size.y, d.bbox.size.z = s.size_m
+        hyp = ObjectHypothesisWithPose()
+        hyp.hypothesis.class_id, hyp.hypothesis.score = s.class_id, s.score
+        hyp.pose.pose = center
+        d.results.append(hyp)
+        out.detections.append(d)
+    return out
+
+
+def packing_matches_rmw() -> bool:
+    """Whether this rmw serializes a Detection3DArray as the bytes
+    :func:`~fallguard.ros2.cdr.detection3d_array_cdr` packs (but for the padding): plain
+    little-endian CDR, as rmw_fastrtps. A middleware with another encoding gets messages."""
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import Header
+
+    sample = [
+        DetectionSpec("12", "book/paper", 0.5, (1.0, -2.0, 0.25), (0.3, 0.2, 0.1), Severity.HIGH)
+    ]
+    stamp = Header().stamp  # a builtin_interfaces/Time
+    stamp.sec, stamp.nanosec = 1_800_000_000, 5
+    packed = detection3d_array_cdr(sample, stamp.sec, stamp.nanosec, "map")
+    reference = serialize_message(detections_message(sample, stamp, "map"))
+    return len(packed) == len(reference) and all(
+        p == r or p == 0 for p, r in zip(packed, reference, strict=True)
+    )
+
+
 class FallguardNode:
     """Builds the rclpy LifecycleNode; holds the state the callbacks and the worker share."""
 
@@ -156,6 +199,8 @@ class FallguardNode:
         self.rclpy = rclpy
         #: Tune the process (:func:`fallguard.runtime.tune_process`) after each configure.
         self.tune_process = tune_process
+        #: ~/detections as packed CDR bytes (the rmw's encoding, checked at configure).
+        self.pack_detections = False
         outer = self
 
         class _Node(LifecycleNode):
@@ -318,6 +363,9 @@ class FallguardNode:
         )
         self._last_stamp = None
         self._costmap_published = None
+        self.pack_detections = packing_matches_rmw()
+        if not self.pack_detections:
+            self.log.info("fallguard: this rmw does not write plain CDR: ~/detections as messages")
         base_dir = Path(self.config_file).parent if self.config_file else None
         config = PipelineConfig.from_dict(tables, "parameters", base_dir=base_dir)
         self.model_state = "loading"
@@ -671,11 +719,17 @@ class FallguardNode:
         subscribers = self._pubs["markers"].get_subscription_count()
         return self._markers.frame(tracks, stamp, stamp_s, subscribers)
 
-    def detections(self, specs: list[DetectionSpec], stamp: Any) -> bytes:
-        """The serialized Detection3DArray in the world frame: class, score, box, id =
-        track id (:func:`~fallguard.ros2.cdr.detection3d_array_cdr`; packing the bytes
-        costs less than rclpy converting the message)."""
-        return detection3d_array_cdr(specs, stamp.sec, stamp.nanosec, self.settings.world_frame)
+    def detections(self, specs: list[DetectionSpec], stamp: Any) -> Any:
+        """The Detection3DArray in the world frame: class, score, box, id = track id.
+
+        Serialized (:func:`~fallguard.ros2.cdr.detection3d_array_cdr`: packing the bytes
+        costs less than rclpy converting the message) where the rmw's encoding is the one
+        packed (checked at configure: :func:`packing_matches_rmw`), else as a message.
+        """
+        frame_id = self.settings.world_frame
+        if self.pack_detections:
+            return detection3d_array_cdr(specs, stamp.sec, stamp.nanosec, frame_id)
+        return detections_message(specs, stamp, frame_id)
 
     def occupancy_grid(self, tracks: list[TrackedHazard], stamp_s: float, stamp: Any) -> Any:
         """The hazard costmap of the live tracks, or None when it need not be published.

@@ -9,8 +9,10 @@ messages are missing (``tools/install_ros2.sh``, run by ``make test``, installs 
 
 from __future__ import annotations
 
+import gc
 import json
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -24,6 +26,7 @@ import pytest
 
 from fallguard.geometry import head_camera_pose
 from fallguard.ros2.env import Ros2UnavailableError, import_rclpy
+from marker_state import DELETEALL, marker_state
 
 pytestmark = pytest.mark.ros2
 
@@ -349,6 +352,19 @@ def test_missing_camera_info_is_warned_and_survived(graph, recordings):
     assert graph["out"].docs() == {} and graph["proc"].poll() is None
 
 
+def test_the_node_process_is_tuned_once_the_models_are_loaded(graph):
+    """``python -m fallguard.ros2`` owns its process: fallguard.runtime.tune_process runs
+    at the end of configure (the gc freeze then covers the loaded models)."""
+    from fallguard.runtime import HEAP_TOP_PAD_BYTES
+
+    text = graph["log"].read_text()
+    found = re.search(r"malloc top pad (\d+) bytes, (\d+) objects frozen for the gc", text)
+    assert found is not None, text[-3000:]
+    assert text.index("fallguard: configured") < found.start()
+    assert int(found[1]) == HEAP_TOP_PAD_BYTES  # glibc: the pad was accepted
+    assert int(found[2]) > 10_000  # the modules and models alive then
+
+
 def test_played_recordings_give_the_hazards_of_fallguard_run(graph, recordings):
     """The node's hazards are those of the pipeline on the frames the node processed.
 
@@ -398,7 +414,7 @@ def test_markers_detections_and_costmap_agree_with_the_tf(graph, recordings):
             for d in reversed(out.got["dets"])
             if abs(d.header.stamp.sec + d.header.stamp.nanosec * 1e-9 - stamps[-1]) < 1e-4
         )
-        markers = out.got["markers"][-1].markers
+        markers = marker_state(out.got["markers"])  # what RViz shows: every array applied
         grid = out.got["costmap"][-1]
         alarms = [a for m in out.got["alarms"] for a in m["alarms"]]
     # The book, where the scene put it in the map (the camera pose came from /tf).
@@ -417,13 +433,15 @@ def test_markers_detections_and_costmap_agree_with_the_tf(graph, recordings):
     np.testing.assert_allclose([c.x, c.y, c.z], book["position_world"], atol=1e-4)  # JSON rounds
     assert det.results[0].hypothesis.class_id == book["category"]
     assert det.results[0].hypothesis.score == pytest.approx(book["score"], abs=1e-3)
-    # Markers: DELETEALL, then a sphere + label per live track, at the track's position.
-    assert markers[0].action == 3 and markers[0].header.frame_id == "map"
-    spheres = {m.id: m for m in markers if m.type == 2}
+    # Markers: a sphere + label per live track, at the track's position (drawn again once
+    # it moved more than node.markers_min_move_m, 1 cm; the JSON rounds to 0.1 mm).
+    assert all(m.header.frame_id == "map" for m in markers.values())
+    spheres = {m.id: m for m in markers.values() if m.type == 2}
+    labels = {m.id for m in markers.values() if m.type == 9}
     live = {t["track_id"]: t for t in doc["tracking"]["tracks"]}
-    assert set(spheres) == set(live)
+    assert set(spheres) == labels == set(live)
     p = spheres[book_id].pose.position
-    np.testing.assert_allclose([p.x, p.y, p.z], live[book_id]["position_world"], atol=1e-3)
+    assert np.linalg.norm(np.subtract([p.x, p.y, p.z], live[book_id]["position_world"])) < 0.0101
     assert (spheres[book_id].color.r, spheres[book_id].color.g) == pytest.approx((1.0, 0.35))
     # Costmap: map frame, lethal at the confirmed book, free far away.
     assert grid.header.frame_id == "map" and grid.info.resolution == pytest.approx(0.05)
@@ -587,6 +605,7 @@ def test_outputs_nobody_subscribes_to_are_not_built(rclpy, tmp_path, monkeypatch
     from rclpy.parameter import Parameter
 
     from fallguard.bench.ros2 import CASES, WARMUP_FRAMES, _listener, _measure
+    from fallguard.output import scene_markers
     from fallguard.ros2.node import FallguardNode
     from fallguard.sim import paper_scene, render
 
@@ -606,8 +625,15 @@ def test_outputs_nobody_subscribes_to_are_not_built(rclpy, tmp_path, monkeypatch
 
         return counted
 
-    for name in built:
-        monkeypatch.setattr(fg, name, counting(name))
+    monkeypatch.setattr(fg, "detections", counting("detections"))
+    # The markers are built from their specs (fallguard.output.scene_markers.MarkerStream).
+    specs = scene_markers.marker_specs
+
+    def counted_specs(*args):
+        built["markers"] += 1
+        return specs(*args)
+
+    monkeypatch.setattr(scene_markers, "marker_specs", counted_specs)
     renders = [render(paper_scene(), seed=0)[0]]
     frames = WARMUP_FRAMES + 2
     listener = _listener(rclpy, fg, CASES["no visualization subscribed"])
@@ -620,5 +646,139 @@ def test_outputs_nobody_subscribes_to_are_not_built(rclpy, tmp_path, monkeypatch
         assert built == {"markers": frames, "detections": frames}
     finally:
         listener.destroy_node()
+        fg.cleanup()
+        fg.node.destroy_node()
+
+
+def test_markers_go_as_changes_and_a_new_subscriber_gets_the_whole_state(rclpy, tmp_path):
+    """In process: the first array a subscriber gets is the whole state, later ones only
+    changes, and applied in order they draw the live tracks; a subscriber that joins while
+    no frame comes (the node spun, its matched callback) gets the whole state at once."""
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from visualization_msgs.msg import MarkerArray
+
+    from fallguard.bench.ros2 import _messages
+    from fallguard.output.scene_markers import marker_specs
+    from fallguard.ros2.node import FallguardNode
+    from fallguard.sim import paper_scene, render
+
+    db = Parameter("node.db_path", value=str(tmp_path / "hazards.db"))
+    fg = FallguardNode(rclpy, "fallguard_delta", parameter_overrides=[db])
+    fg.node.trigger_configure()
+    fg.node.trigger_activate()
+    fg.deactivate()  # no worker: the frames are processed here
+    topic = fg._pubs["markers"].topic_name
+    viewer = rclpy.create_node("fallguard_delta_viewers")
+    got: dict[str, list] = {"first": [], "late": []}
+    lock = threading.Lock()
+
+    def collect(key):
+        def cb(msg):
+            with lock:
+                got[key].append(msg)
+
+        return cb
+
+    viewer.create_subscription(MarkerArray, topic, collect("first"), 50)
+    executor = SingleThreadedExecutor()
+    executor.add_node(viewer)
+    executor.add_node(fg.node)  # the matched callback of ~/markers runs here
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+
+    def wait(ok, what):
+        deadline = time.monotonic() + TIMEOUT_S
+        while True:
+            with lock:
+                if ok():
+                    return
+            assert time.monotonic() < deadline, what
+            time.sleep(0.05)
+
+    renders = [render(paper_scene(camera_x_m=0.05 * i), seed=i)[0] for i in range(3)]
+    try:
+        wait(lambda: fg._pubs["markers"].get_subscription_count() == 1, "no match")
+        for i in range(8):
+            color, depth, info, tf = _messages(renders[i % 3], 1_800_000_000.0 + i / 15.0)
+            for ts in tf.transforms:
+                ts.header.stamp = color.header.stamp
+            fg._on_tf(tf, static=False)
+            fg._on_info(info)
+            fg.process(time.perf_counter(), color, depth)
+        tracks = fg.hazard_map.tracks
+        want = {(s.ns, s.id): s for s in marker_specs(tracks)}
+        assert len(want) >= 8  # the paper scene's hazards, a sphere and a label each
+        # All of them are published before process returns; delivery takes a moment.
+        wait(lambda: set(marker_state(got["first"])) == set(want), "state not drawn")
+        with lock:
+            arrays = list(got["first"])
+        # A subscriber before the first frame: one (empty) whole array when it matched,
+        # one with the first frame, then only changes within this 0.5 s of image time.
+        wholes = [i for i, a in enumerate(arrays) if a.markers[0].action == DELETEALL]
+        assert wholes[-1] == len(wholes) - 1 and len(wholes) <= 2, wholes
+        assert all(m.action != DELETEALL for a in arrays[len(wholes) :] for m in a.markers)
+        assert len(arrays) - len(wholes) < 7  # frames that changed nothing sent nothing
+        for key, m in marker_state(arrays).items():
+            s = want[key]
+            assert (m.text, m.color.a) == (s.text, pytest.approx(s.rgba[3])), key
+            p = m.pose.position
+            assert np.linalg.norm(np.subtract([p.x, p.y, p.z], s.position_world_m)) <= 0.01
+        # A late subscriber, no frame coming: the whole state from the matched callback.
+        viewer.create_subscription(MarkerArray, topic, collect("late"), 50)
+        wait(lambda: bool(got["late"]), "a late subscriber got nothing")
+        with lock:
+            late = got["late"][0]
+        assert late.markers[0].action == DELETEALL
+        drawn = marker_state([late])
+        assert set(drawn) == set(want)
+        for key, m in drawn.items():
+            p = m.pose.position
+            assert (p.x, p.y, p.z) == pytest.approx(want[key].position_world_m, abs=1e-9)
+    finally:
+        executor.shutdown()
+        spinner.join(timeout=5.0)
+        viewer.destroy_node()
+        fg.cleanup()
+        fg.node.destroy_node()
+
+
+@pytest.mark.parametrize("tune", [False, True], ids=["library", "owns the process"])
+def test_configure_tunes_the_process_only_when_asked(rclpy, tmp_path, monkeypatch, tune):
+    """``tune_process=True`` (what main builds): tuned after the pipeline is built, at each
+    configure; a node built into another application leaves the process alone."""
+    from rclpy.lifecycle import TransitionCallbackReturn
+    from rclpy.parameter import Parameter
+
+    import fallguard.pipeline
+    import fallguard.runtime
+    from fallguard.ros2.node import FallguardNode
+
+    calls: list[str] = []
+    real_init = fallguard.pipeline.Pipeline.__init__
+
+    def pipeline_init(self, *args, **kwargs):
+        real_init(self, *args, **kwargs)
+        calls.append("pipeline")
+
+    def tune_process(**_):
+        calls.append("tune")
+        return fallguard.runtime.ProcessTuning(heap_pad_bytes=0, frozen_objects=0)
+
+    monkeypatch.setattr(fallguard.pipeline.Pipeline, "__init__", pipeline_init)
+    monkeypatch.setattr(fallguard.runtime, "tune_process", tune_process)
+    db = Parameter("node.db_path", value=str(tmp_path / "hazards.db"))
+    fg = FallguardNode(
+        rclpy, f"fallguard_tune_{int(tune)}", tune_process=tune, parameter_overrides=[db]
+    )
+    try:
+        for _ in range(2):  # configure, cleanup, configure again: the new models too
+            assert fg.node.trigger_configure() == TransitionCallbackReturn.SUCCESS
+            gc.freeze()  # as the real tune_process: the cleanup unfreezes when tuning
+            assert fg.node.trigger_cleanup() == TransitionCallbackReturn.SUCCESS
+            assert (gc.get_freeze_count() == 0) == tune
+            gc.unfreeze()
+        assert calls == ["pipeline", "tune"] * 2 if tune else ["pipeline"] * 2
+    finally:
         fg.cleanup()
         fg.node.destroy_node()

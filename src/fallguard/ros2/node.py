@@ -22,7 +22,9 @@ waiting up to ``tf_timeout_s``).
 
 Publishes (stamped with the image stamp): ``~/hazards`` (std_msgs/String, the JSON of
 ``fallguard detect`` plus ``tracking`` and ``node``, as the ROS 1 node), ``~/alarms``
-(only new or raised high/critical hazards), ``~/markers`` (MarkerArray), ``~/detections``
+(only new or raised high/critical hazards), ``~/markers`` (MarkerArray: the markers that
+changed, the whole state every ``markers_full_period_s`` and to a new subscriber at once:
+:class:`~fallguard.output.scene_markers.MarkerStream`), ``~/detections``
 (vision_msgs/Detection3DArray, world frame, id = track id), ``~/hazard_costmap``
 (nav_msgs/OccupancyGrid, transient local) and ``/diagnostics``. The hazards JSON, the
 markers and the detections are built only while something subscribes to them.
@@ -31,11 +33,18 @@ Service ``~/enable`` (std_srvs/SetBool): while disabled, pairs are counted and d
 
 Newest frame only: a pair the worker had no time for is dropped, never queued. A bad
 message is logged (one line per kind every ``warn_throttle_s``) and skipped.
+
+A node built with ``tune_process=True`` (what :func:`main`, the entry point of ``fallguard
+ros2`` and ``python -m fallguard.ros2``, builds: the node owns its process) applies
+:func:`fallguard.runtime.tune_process` at the end of each configure, once the models are
+loaded, as the ROS 1 node does (cleanup unfreezes the collector again, so that the freed
+models are collected); a node built into another application leaves the process as it is.
 """
 
 from __future__ import annotations
 
 import array
+import gc
 import math
 import threading
 import time
@@ -45,6 +54,7 @@ from typing import Any
 
 import numpy as np
 
+from fallguard import runtime
 from fallguard.errors import InputError
 from fallguard.frame import CameraIntrinsics, Frame
 from fallguard.io.ros_image import frame_from_stamped_msgs
@@ -64,19 +74,20 @@ from fallguard.output.node_core import (
 )
 from fallguard.output.scene_markers import (
     DetectionSpec,
-    MarkerCache,
     MarkerMsgTypes,
-    MarkerSpec,
+    MarkerStream,
     detection_specs,
-    marker_array,
-    marker_specs,
 )
+from fallguard.ros2.cdr import detection3d_array_cdr
 from fallguard.ros2.env import import_rclpy
 from fallguard.ros2.params import ParamSpec, specs_of, tables_from_values
 from fallguard.ros2.sync import ApproximatePairer
 from fallguard.tracking import HazardMap, HazardMapConfig, TrackedHazard
+from fallguard.vocab.hazard import Severity
 
 NODE_NAME = "fallguard"
+#: History depth of ~/markers (each array holds changes: losing one matters).
+MARKERS_QUEUE_DEPTH = 10
 
 
 @dataclass
@@ -124,10 +135,59 @@ def _stamp_s(stamp: Any) -> float:
     return float(stamp.sec + stamp.nanosec * 1e-9)
 
 
+def detections_message(specs: list[DetectionSpec], stamp: Any, frame_id: str) -> Any:
+    """The Detection3DArray of ``specs`` as an rclpy message (what
+    :func:`~fallguard.ros2.cdr.detection3d_array_cdr` packs): class, score, box, id = track
+    id; the hypothesis' pose is the box centre."""
+    from std_msgs.msg import Header
+    from vision_msgs.msg import Detection3D, Detection3DArray, ObjectHypothesisWithPose
+
+    header = Header(stamp=stamp, frame_id=frame_id)
+    out = Detection3DArray(header=header)
+    for s in specs:
+        d = Detection3D(header=header, id=s.id)
+        center = d.bbox.center
+        center.position.x, center.position.y, center.position.z = s.center_world_m
+        center.orientation.w = 1.0
+        d.bbox.size.x, d.bbox.size.y, d.bbox.size.z = s.size_m
+        hyp = ObjectHypothesisWithPose()
+        hyp.hypothesis.class_id, hyp.hypothesis.score = s.class_id, s.score
+        hyp.pose.pose = center
+        d.results.append(hyp)
+        out.detections.append(d)
+    return out
+
+
+def packing_matches_rmw() -> bool:
+    """Whether this rmw serializes a Detection3DArray as the bytes
+    :func:`~fallguard.ros2.cdr.detection3d_array_cdr` packs (but for the padding): plain
+    little-endian CDR, as rmw_fastrtps. A middleware with another encoding gets messages."""
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import Header
+
+    sample = [
+        DetectionSpec("12", "book/paper", 0.5, (1.0, -2.0, 0.25), (0.3, 0.2, 0.1), Severity.HIGH)
+    ]
+    stamp = Header().stamp  # a builtin_interfaces/Time
+    stamp.sec, stamp.nanosec = 1_800_000_000, 5
+    packed = detection3d_array_cdr(sample, stamp.sec, stamp.nanosec, "map")
+    reference = serialize_message(detections_message(sample, stamp, "map"))
+    return len(packed) == len(reference) and all(
+        p == r or p == 0 for p, r in zip(packed, reference, strict=True)
+    )
+
+
 class FallguardNode:
     """Builds the rclpy LifecycleNode; holds the state the callbacks and the worker share."""
 
-    def __init__(self, rclpy: Any, node_name: str = NODE_NAME, **node_kwargs: Any) -> None:
+    def __init__(
+        self,
+        rclpy: Any,
+        node_name: str = NODE_NAME,
+        *,
+        tune_process: bool = False,
+        **node_kwargs: Any,
+    ) -> None:
         from rcl_interfaces.msg import (
             FloatingPointRange,
             IntegerRange,
@@ -137,6 +197,10 @@ class FallguardNode:
         from rclpy.parameter import Parameter
 
         self.rclpy = rclpy
+        #: Tune the process (:func:`fallguard.runtime.tune_process`) after each configure.
+        self.tune_process = tune_process
+        #: ~/detections as packed CDR bytes (the rmw's encoding, checked at configure).
+        self.pack_detections = False
         outer = self
 
         class _Node(LifecycleNode):
@@ -220,9 +284,13 @@ class FallguardNode:
         self._costmap_published: tuple[float, list[tuple[int, int, int]]] | None = None
         self._slot = LatestSlot()
         self._live = LiveView()  # off until configured
-        self._marker_cache = MarkerCache()  # Markers reused between frames
-        #: Detection3D messages reused between frames, each with the spec it holds.
-        self._detection_pool: list[tuple[DetectionSpec | None, Any]] = []
+        #: The ~/markers arrays (made in configure).
+        self._markers: MarkerStream | None = None
+        #: Held while the tracks change and while an output is built from them (the worker
+        #: and the executor's matched callback of ~/markers).
+        self._output_lock = threading.Lock()
+        #: Header stamp of the last published frame (the stamp of a whole marker array).
+        self._last_stamp: Any = None
         self._pairer: ApproximatePairer | None = None
         self._worker: threading.Thread | None = None
         self._stop = threading.Event()
@@ -264,6 +332,7 @@ class FallguardNode:
         """Parameters -> settings; load the models, the rules and the history; publishers; TF."""
         from diagnostic_msgs.msg import DiagnosticArray
         from nav_msgs.msg import OccupancyGrid
+        from rclpy.event_handler import PublisherEventCallbacks
         from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
         from std_msgs.msg import String
         from tf2_msgs.msg import TFMessage
@@ -283,7 +352,20 @@ class FallguardNode:
         )
         tracking_config = HazardMapConfig.from_dict(tracking, "tracking parameters")
         self.costmap = HazardCostmap(CostmapConfig(**tables.pop("costmap", {})))
+        from std_msgs.msg import Header
+        from visualization_msgs.msg import Marker
+
+        self._markers = MarkerStream(
+            MarkerMsgTypes(Header, Marker, MarkerArray),
+            self.settings.world_frame,
+            full_period_s=self.settings.markers_full_period_s,
+            min_move_m=self.settings.markers_min_move_m,
+        )
+        self._last_stamp = None
         self._costmap_published = None
+        self.pack_detections = packing_matches_rmw()
+        if not self.pack_detections:
+            self.log.info("fallguard: this rmw does not write plain CDR: ~/detections as messages")
         base_dir = Path(self.config_file).parent if self.config_file else None
         config = PipelineConfig.from_dict(tables, "parameters", base_dir=base_dir)
         self.model_state = "loading"
@@ -306,7 +388,14 @@ class FallguardNode:
         self._pubs = {
             "hazards": n.create_lifecycle_publisher(String, "~/hazards", 5),
             "alarms": n.create_lifecycle_publisher(String, "~/alarms", 20),
-            "markers": n.create_lifecycle_publisher(MarkerArray, "~/markers", 2),
+            # Deeper than the others: an array lost from a full queue leaves a subscriber
+            # without those changes until the next whole array.
+            "markers": n.create_lifecycle_publisher(
+                MarkerArray,
+                "~/markers",
+                MARKERS_QUEUE_DEPTH,
+                event_callbacks=PublisherEventCallbacks(matched=self._on_markers_matched),
+            ),
             "detections": n.create_lifecycle_publisher(Detection3DArray, "~/detections", 5),
             "costmap": n.create_lifecycle_publisher(OccupancyGrid, "~/hazard_costmap", latched),
             "diagnostics": n.create_lifecycle_publisher(DiagnosticArray, "/diagnostics", 5),
@@ -342,6 +431,13 @@ class FallguardNode:
             f"fallguard: configured; world frame {self.settings.world_frame}, "
             f"{len(self.hazard_map.tracks)} live hazards in {tracking_config.db_path}"
         )
+        if self.tune_process:
+            # Last: the gc freeze covers the models, the publishers and the history.
+            tuning = runtime.tune_process()
+            self.log.info(
+                f"fallguard: malloc top pad {tuning.heap_pad_bytes} bytes, "
+                f"{tuning.frozen_objects} objects frozen for the gc"
+            )
 
     def activate(self) -> None:
         from rclpy.qos import QoSProfile, qos_profile_sensor_data
@@ -386,6 +482,10 @@ class FallguardNode:
             self.hazard_map.store.close()
         self.pipeline = self.names = self.hazard_map = self.costmap = None
         self.model_state = "not loaded"
+        if self.tune_process:
+            # The freed pipeline was frozen with the rest: back within the collector's
+            # reach (its reference cycles would never be freed), refrozen at configure.
+            gc.unfreeze()
 
     # -- callbacks (executor thread): keep them tiny ------------------------------------
 
@@ -398,6 +498,18 @@ class FallguardNode:
     def _on_info(self, msg: Any) -> None:
         with self._info_lock:
             self._info = msg
+
+    def _on_markers_matched(self, status: Any) -> None:
+        """A new ~/markers subscriber: send the whole marker state now (the node may get
+        no frame for a while: a camera that stopped), not only with the next frame."""
+        pub = self._pubs.get("markers")
+        if status.current_count_change <= 0 or pub is None or not pub.is_activated:
+            return
+        with self._output_lock:
+            if self.hazard_map is None or self._markers is None:
+                return
+            stamp = self._last_stamp or self.node.get_clock().now().to_msg()
+            pub.publish(self._markers.whole(self.hazard_map.tracks, stamp))
 
     def _on_image(self, stream: int, msg: Any) -> None:
         if self._pairer is None:
@@ -523,8 +635,9 @@ class FallguardNode:
         frame = self.to_frame(color_msg, depth_msg)
         result = self.pipeline.process(frame, names=self.names)
         assert self.hazard_map is not None  # set by configure
-        update = self.hazard_map.update(result.hazards, frame, result.floor)
-        return self.publish_result(received_s, frame, result, update, color_msg.header)
+        with self._output_lock:
+            update = self.hazard_map.update(result.hazards, frame, result.floor)
+            return self.publish_result(received_s, frame, result, update, color_msg.header)
 
     def publish_result(
         self, received_s: float, frame: Frame, result: Any, update: Any, header: Any
@@ -556,12 +669,15 @@ class FallguardNode:
         )
         pubs = self._pubs
         stamp = header.stamp
-        # A message nobody subscribes to is not built (each is self-contained: a late
-        # subscriber gets whole ones). The costmap is latched: a late one gets the last.
+        # A message nobody subscribes to is not built (hazards and detections are whole
+        # messages; a new marker subscriber is sent the whole state). The costmap is
+        # latched: a late subscriber gets the last.
+        self._last_stamp = stamp
         if self._subscribed("hazards"):
             pubs["hazards"].publish(String(data=payload_text(payload)))
-        if self._subscribed("markers"):
-            pubs["markers"].publish(self.markers(marker_specs(tracks), stamp))
+        markers = self.markers(tracks, stamp, frame.timestamp_s)
+        if markers is not None:
+            pubs["markers"].publish(markers)
         if self._subscribed("detections"):
             specs = detection_specs(result.hazards, update.track_ids)
             pubs["detections"].publish(self.detections(specs, stamp))
@@ -595,52 +711,25 @@ class FallguardNode:
 
         return Header(stamp=stamp, frame_id=self.settings.world_frame)
 
-    def markers(self, specs: list[MarkerSpec], stamp: Any) -> Any:
-        """A MarkerArray in the world frame: DELETEALL, then the specs."""
-        from std_msgs.msg import Header
-        from visualization_msgs.msg import Marker, MarkerArray
-
-        types = MarkerMsgTypes(Header, Marker, MarkerArray)
-        return marker_array(specs, stamp, self.settings.world_frame, types, self._marker_cache)
+    def markers(self, tracks: list[TrackedHazard], stamp: Any, stamp_s: float) -> Any:
+        """The frame's MarkerArray in the world frame (the changes, or the whole state:
+        :class:`~fallguard.output.scene_markers.MarkerStream`), or None: nothing
+        subscribes (then nothing is built) or nothing changed."""
+        assert self._markers is not None  # configured
+        subscribers = self._pubs["markers"].get_subscription_count()
+        return self._markers.frame(tracks, stamp, stamp_s, subscribers)
 
     def detections(self, specs: list[DetectionSpec], stamp: Any) -> Any:
-        """A Detection3DArray in the world frame: class, score, box, id = track id.
+        """The Detection3DArray in the world frame: class, score, box, id = track id.
 
-        The Detection3D messages are kept from frame to frame and refilled where their
-        spec changed (building one costs more than setting its fields, setting one more
-        than comparing it).
+        Serialized (:func:`~fallguard.ros2.cdr.detection3d_array_cdr`: packing the bytes
+        costs less than rclpy converting the message) where the rmw's encoding is the one
+        packed (checked at configure: :func:`packing_matches_rmw`), else as a message.
         """
-        from vision_msgs.msg import Detection3D, Detection3DArray, ObjectHypothesisWithPose
-
-        header = self._header(stamp)
-        pool = self._detection_pool
-        while len(pool) < len(specs):
-            d = Detection3D()
-            d.bbox.center.orientation.w = 1.0
-            hyp = ObjectHypothesisWithPose()
-            hyp.pose.pose = d.bbox.center  # the same pose object: written once
-            d.results.append(hyp)
-            pool.append((None, d))
-        out = Detection3DArray(header=header)
-        for i, s in enumerate(specs):
-            last, d = pool[i]
-            d.header = header
-            if last is None or s.id != last.id:
-                d.id = s.id
-            if last is None or s.center_world_m != last.center_world_m:
-                p = d.bbox.center.position
-                p.x, p.y, p.z = s.center_world_m
-            if last is None or s.size_m != last.size_m:
-                size = d.bbox.size
-                size.x, size.y, size.z = s.size_m
-            hypothesis = d.results[0].hypothesis
-            if last is None or s.class_id != last.class_id:
-                hypothesis.class_id = s.class_id
-            if last is None or s.score != last.score:
-                hypothesis.score = s.score
-            pool[i] = (s, d)
-            out.detections.append(d)
-        return out
+        frame_id = self.settings.world_frame
+        if self.pack_detections:
+            return detection3d_array_cdr(specs, stamp.sec, stamp.nanosec, frame_id)
+        return detections_message(specs, stamp, frame_id)
 
     def occupancy_grid(self, tracks: list[TrackedHazard], stamp_s: float, stamp: Any) -> Any:
         """The hazard costmap of the live tracks, or None when it need not be published.
@@ -715,7 +804,8 @@ def main(argv: list[str] | None = None) -> int:
 
     ``argv`` are ROS arguments (``--ros-args -p name:=value --params-file f.yaml -r
     from:=to``). With ``--autostart`` (the default) the node configures and activates
-    itself; ``--no-autostart`` leaves it unconfigured for a lifecycle manager.
+    itself; ``--no-autostart`` leaves it unconfigured for a lifecycle manager. The node
+    owns the process: it is tuned at each configure (``tune_process``).
     """
     import sys
 
@@ -727,7 +817,7 @@ def main(argv: list[str] | None = None) -> int:
 
     rclpy.init(args=["fallguard", *argv])
     try:
-        fg = FallguardNode(rclpy)
+        fg = FallguardNode(rclpy, tune_process=True)
     except InputError as exc:
         print(f"fallguard ros2: error: {exc}", file=sys.stderr)
         rclpy.try_shutdown()

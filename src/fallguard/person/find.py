@@ -28,6 +28,7 @@ from fallguard.frame import Frame
 from fallguard.geometry import backproject_pixels, floor_basis, pixel_on_plane, pixel_ray
 from fallguard.models.pose import KEYPOINT_NAMES, N_KEYPOINTS, PAD_GREY, Pose2D, PoseEstimator
 from fallguard.models.types import Detection2D
+from fallguard.person._stats import covariance_2, mean_rows, medians, percentiles
 from fallguard.person.config import PersonConfig
 
 HEAD = tuple(
@@ -221,11 +222,14 @@ class _Footprint:
 def _footprint(pixels: np.ndarray, floor_m: np.ndarray, heights_m: np.ndarray) -> _Footprint:
     """The footprint of points (M, 2) pixels and floor coordinates, (M,) heights."""
     cells = np.floor(floor_m / _FOOTPRINT_CELL_M).astype(np.int64)
-    cells -= cells.min(axis=0)
-    keys = cells[:, 0] * (int(cells[:, 1].max()) + 1) + cells[:, 1]
+    # Per column (1-D reductions: a reduction over the rows of an (M, 2) array is slow).
+    u, v = cells[:, 0], cells[:, 1]
+    v0 = v.min()
+    keys = (u - u.min()) * (int(v.max() - v0) + 1) + (v - v0)
     _, first = np.unique(keys, return_index=True)
     cell_m = floor_m[first]
-    lo, hi = cell_m.min(axis=0), cell_m.max(axis=0)
+    x, y = cell_m[:, 0], cell_m[:, 1]
+    lo, hi = np.array([x.min(), y.min()]), np.array([x.max(), y.max()])
     return _Footprint(floor_m, heights_m, pixels[first], cell_m, lo, hi)
 
 
@@ -235,7 +239,7 @@ def _stands_up(feet: Sequence[_Footprint], cfg: PersonConfig) -> bool:
     floor_m = np.concatenate([f.all_floor_m for f in feet])
     heights = np.concatenate([f.heights_m for f in feet])
     width = _principal(floor_m)[4]
-    height, top = np.percentile(heights, [50.0, _TOP_PERCENTILE])
+    height, top = percentiles(heights, [50.0, _TOP_PERCENTILE])
     return bool(top - height > cfg.max_top_share * width)
 
 
@@ -244,15 +248,13 @@ def _footprint_gap(a: _Footprint, b: _Footprint, reach_m: float) -> tuple[float,
     floor; distance inf when farther apart than ``reach_m``."""
     from scipy.spatial import cKDTree
 
-    if np.any(a.lo_m - reach_m > b.hi_m) or np.any(b.lo_m - reach_m > a.hi_m):
+    (ax0, ay0), (ax1, ay1) = a.lo_m.tolist(), a.hi_m.tolist()
+    (bx0, by0), (bx1, by1) = b.lo_m.tolist(), b.hi_m.tolist()
+    if ax0 - reach_m > bx1 or ay0 - reach_m > by1 or bx0 - reach_m > ax1 or by0 - reach_m > ay1:
         return math.inf, -1, -1
     # Only the points near the other footprint's bounds can be nearest to it.
-    na = np.flatnonzero(
-        np.all((a.floor_m >= b.lo_m - reach_m) & (a.floor_m <= b.hi_m + reach_m), 1)
-    )
-    nb = np.flatnonzero(
-        np.all((b.floor_m >= a.lo_m - reach_m) & (b.floor_m <= a.hi_m + reach_m), 1)
-    )
+    na = _within(a.floor_m, bx0 - reach_m, by0 - reach_m, bx1 + reach_m, by1 + reach_m)
+    nb = _within(b.floor_m, ax0 - reach_m, ay0 - reach_m, ax1 + reach_m, ay1 + reach_m)
     if not len(na) or not len(nb):
         return math.inf, -1, -1
     d, ka = cKDTree(a.floor_m[na]).query(b.floor_m[nb], k=1, distance_upper_bound=reach_m)
@@ -260,6 +262,12 @@ def _footprint_gap(a: _Footprint, b: _Footprint, reach_m: float) -> tuple[float,
     if not np.isfinite(d[k]):
         return math.inf, -1, -1
     return float(d[k]), int(na[ka[k]]), int(nb[k])
+
+
+def _within(xy: np.ndarray, x0: float, y0: float, x1: float, y1: float) -> np.ndarray:
+    """Indices of the points ``xy`` (N, 2) in the box [x0, x1] x [y0, y1] (bounds included)."""
+    x, y = xy[:, 0], xy[:, 1]
+    return np.flatnonzero((x >= x0) & (x <= x1) & (y >= y0) & (y <= y1))
 
 
 def _no_depth_between(
@@ -369,7 +377,7 @@ def depth_candidates(
     feet: dict[int, _Footprint] = {}
     if frame is not None and frame.depth_m is not None and floor is not None and floor.found:
         for i in (i for i in seen if objects[i].top_height_m <= cfg.max_top_height_m):
-            found = _floor_points(objects[i].mask, frame, floor)
+            found = _floor_points(objects[i].mask, frame, floor, objects[i].box_px)
             if found is not None:
                 feet[i] = _footprint(found[0], found[1], found[3])
         for group, length, width in _groups(feet, objects, frame.depth_m, cfg):
@@ -392,13 +400,27 @@ def depth_candidates(
 
 
 def _floor_points(
-    mask: np.ndarray, frame: Frame, floor: FloorPlane
+    mask: np.ndarray,
+    frame: Frame,
+    floor: FloorPlane,
+    box_px: tuple[int, int, int, int] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
     """Subsampled mask pixels with depth: (pixels (N, 2), floor coordinates (N, 2), camera
-    points (N, 3), heights (N,)); None when fewer than `_MIN_FLOOR_VIEW_POINTS`."""
+    points (N, 3), heights (N,)); None when fewer than `_MIN_FLOOR_VIEW_POINTS`.
+
+    ``box_px``: (x0, y0, x1, y1), x1 and y1 exclusive, holding every pixel of ``mask`` (a
+    `DepthObject`'s box): only the mask inside it is scanned. The pixels are every
+    `_MASK_STRIDE_PX`-th row and column of the image, in row-major order, either way.
+    """
     assert frame.depth_m is not None  # the callers take only frames with depth
-    ys, xs = np.nonzero(mask[::_MASK_STRIDE_PX, ::_MASK_STRIDE_PX])
-    ys, xs = ys * _MASK_STRIDE_PX, xs * _MASK_STRIDE_PX
+    s = _MASK_STRIDE_PX
+    r0, c0 = 0, 0
+    if box_px is not None:
+        # The first multiples of the stride in the box: the same grid as the whole image's.
+        r0, c0 = (max(0, -(-int(v) // s) * s) for v in (box_px[1], box_px[0]))
+        mask = mask[r0 : max(r0, int(box_px[3])), c0 : max(c0, int(box_px[2]))]
+    ys, xs = np.nonzero(mask[::s, ::s])
+    ys, xs = ys * s + r0, xs * s + c0
     z = frame.depth_m[ys, xs].astype(np.float64)
     ok = np.isfinite(z) & (z > 0)
     if ok.sum() < _MIN_FLOOR_VIEW_POINTS:
@@ -469,14 +491,16 @@ def _image_views(c: PersonCandidate, margin: float) -> list[_View]:
 
 def _principal(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float]:
     """Centre, major and minor unit axes and robust extents along them of (N, 2) points."""
-    center = pts.mean(axis=0)
+    pts = np.ascontiguousarray(pts)
+    center = mean_rows(pts)
     d = pts - center
-    _, evecs = np.linalg.eigh(np.cov(d.T) + 1e-12 * np.eye(2))
+    _, evecs = np.linalg.eigh(covariance_2(d) + 1e-12 * np.eye(2))
     major, minor = evecs[:, 1], evecs[:, 0]
     lo, hi = _EXTENT_PERCENTILES
-    along = np.stack([d @ major, d @ minor], axis=1)
-    length, width = np.subtract(*np.percentile(along, [hi, lo], axis=0))
-    return center, major, minor, float(length), float(width)
+    (major_hi, major_lo), (minor_hi, minor_lo) = percentiles(
+        np.stack([d @ major, d @ minor]), [hi, lo]
+    )
+    return center, major, minor, float(major_hi - major_lo), float(minor_hi - minor_lo)
 
 
 def _floor_views(
@@ -505,7 +529,7 @@ def _floor_views(
     n = floor.normal_camera
     e1, e2 = floor_basis(n)
     center2, major2, minor2, length, width = _principal(on_floor)
-    height, top = (float(h) for h in np.percentile(heights, [50.0, _TOP_PERCENTILE]))
+    height, top = (float(h) for h in percentiles(heights, [50.0, _TOP_PERCENTILE]))
     round_across = top - height >= cfg.round_top_share * width
     origin = center2[0] * e1 + center2[1] * e2 - (floor.offset_camera_m - height) * n
     major3 = major2[0] * e1 + major2[1] * e2
@@ -523,9 +547,9 @@ def _floor_views(
         h_m = max(h_m * (1 + 2 * margin), min(cfg.min_crop_length_m, 2 * h_m))
         w_m = max(w_m * (1 + 2 * margin), min(cfg.min_crop_width_m, 2 * w_m))
         h_px, w_px = max(2, round(h_m / res_m)), max(2, round(w_m / res_m))
-        across = np.cross(n, d3)  # along the floor
+        across = _cross(n, d3)  # along the floor
         if round_across:
-            square_on = np.cross(origin, d3)  # square to the ray to the centre and the axis
+            square_on = _cross(origin, d3)  # square to the ray to the centre and the axis
             if np.linalg.norm(square_on) >= _PARALLEL_EPS * np.linalg.norm(origin):
                 across = square_on  # (else the ray runs along the axis: keep the floor's)
         across /= np.linalg.norm(across)
@@ -539,6 +563,13 @@ def _floor_views(
     return views
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``numpy.cross`` of two 3-vectors, the same products and differences (np.cross costs
+    tens of microseconds in argument handling)."""
+    (a0, a1, a2), (b0, b1, b2) = a.tolist(), b.tolist()
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 def _jacobian(hom: np.ndarray, x: float, y: float) -> np.ndarray:
     """2x2 derivative of the homography's image point with respect to crop (x, y)."""
     q = hom @ np.array([x, y, 1.0])
@@ -546,17 +577,25 @@ def _jacobian(hom: np.ndarray, x: float, y: float) -> np.ndarray:
     return jac
 
 
-def _depth_at(depth_m: np.ndarray, u: float, v: float, r: int, mask: np.ndarray | None) -> float:
+def _depth_at(depth_m: np.ndarray, xy: np.ndarray, r: int, mask: np.ndarray | None) -> np.ndarray:
+    """Median valid depth (m) in the (2 r + 1)-pixel square window at each of the points
+    ``xy`` ((K, 2) pixels, rounded half to even), clipped to the image and, with ``mask``,
+    to its pixels: (K,) float64, NaN where the window holds none."""
     h, w = depth_m.shape
-    ui, vi = round(u), round(v)
-    x0, x1, y0, y1 = max(0, ui - r), min(w, ui + r + 1), max(0, vi - r), min(h, vi + r + 1)
-    if x0 >= x1 or y0 >= y1:
-        return math.nan
-    win = depth_m[y0:y1, x0:x1]
-    ok = np.isfinite(win) & (win > 0)
+    offsets = np.arange(-r, r + 1)
+    centre = np.rint(xy).astype(np.int64)
+    # (K, 2r+1) columns and rows of each window; the window is their outer product.
+    us = centre[:, :1] + offsets
+    vs = centre[:, 1:] + offsets
+    inside = ((vs >= 0) & (vs < h))[:, :, None] & ((us >= 0) & (us < w))[:, None, :]
+    vi = np.clip(vs, 0, h - 1)[:, :, None]
+    ui = np.clip(us, 0, w - 1)[:, None, :]
+    win = depth_m[vi, ui]
+    ok = inside & np.isfinite(win) & (win > 0)
     if mask is not None:
-        ok &= mask[y0:y1, x0:x1]
-    return float(np.median(win[ok])) if ok.any() else math.nan
+        ok &= mask[vi, ui]
+    k = len(xy)
+    return medians(win.reshape(k, -1), ok.reshape(k, -1)).astype(np.float64)
 
 
 def _place(
@@ -570,12 +609,8 @@ def _place(
     # seen only from above, ruled out by its raised bottom).
     if frame.depth_m is not None:
         for mask in [c.mask, None] if c.mask is not None else [None]:
-            z = np.array(
-                [
-                    _depth_at(frame.depth_m, u, v, cfg.depth_window_px, mask) if g else math.nan
-                    for (u, v), g in zip(xy, good, strict=True)
-                ]
-            )
+            z = np.full(N_KEYPOINTS, np.nan)
+            z[good] = _depth_at(frame.depth_m, xy[good], cfg.depth_window_px, mask)
             if np.isfinite(z[list(TORSO)]).sum() >= cfg.min_depth_keypoints:
                 ok = np.isfinite(z)
                 pts[ok] = backproject_pixels(xy[ok, 0], xy[ok, 1], z[ok], frame.intrinsics)

@@ -2,9 +2,11 @@
 
 Target (issue 15): with no person-like object in view the stage adds nothing measurable;
 with one, the pose model adds <= 15 ms. Timed on simulated frames (rendered once, then
-processed repeatedly): the paper scene (furniture, cats, a book, a cable: no person-sized
-low object) and a person lying 1.5 m ahead (its two rotations side by side: one pose run),
-plus the pose model's forward pass on one crop. The depth path runs once per frame, untimed.
+processed repeatedly): the paper scene (furniture, cats, a book, a cable: no person, but
+without its map and place rules one piece of furniture has a lying body's 3D shape and is
+tried) and a person lying 1.5 m ahead (its two rotations side by side: one pose run), plus
+the pose model's forward pass on one crop. Each row names its candidates. The depth path
+runs once per frame, untimed.
 """
 
 from __future__ import annotations
@@ -50,10 +52,12 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             return find_people(frame, floor, depth_candidates(objects, frame, floor), est)
 
         people = stage()
+        n_candidates = len(depth_candidates(objects, frame, floor))
         found[name] = [p.posture for p in people]
         results.append(
             measurement(
-                f"{name}: candidates + find_people ({len(people)} found)",
+                f"{name}: candidates + find_people ({n_candidates} person-like candidate(s),"
+                f" {len(people)} found)",
                 time_ms(stage, args.repeats, args.warmup),
                 TARGET_MS,
             )

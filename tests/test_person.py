@@ -364,19 +364,20 @@ def test_a_lying_body_with_dark_trousers_is_one_candidate() -> None:
 
 
 class _CountingPose:
-    """A pose model that scores every crop ``score`` and records the crops' shapes."""
+    """A pose model that scores every crop ``score`` (one for all 17 keypoints, or one
+    each) and records the crops' shapes."""
 
     input_size_px = 192
 
-    def __init__(self, score: float) -> None:
-        self.score = score
+    def __init__(self, score: float | list[float]) -> None:
+        self.score = np.broadcast_to(np.asarray(score, np.float64), (17,))
         self.crops: list[tuple[int, ...]] = []
 
     def estimate(self, crop):
         from fallguard.models.pose import Pose2D
 
         self.crops.append(crop.shape[:2])
-        return Pose2D(np.full((17, 2), 5.0), np.full(17, self.score))
+        return Pose2D(np.full((17, 2), 5.0), self.score.copy())
 
 
 def _no_floor():
@@ -431,6 +432,10 @@ def test_opposite_rotations_of_a_long_candidate_share_one_run() -> None:
     [
         (0.10, 1, False),  # under pair_min_score (0.15): neither way a person
         (0.20, 2, False),  # unsure: the chosen rotation again alone, still under 0.3
+        # Unsure (mean 0.19), but only 4 keypoints confident: a thing, not run again ...
+        ([0.5] * 4 + [0.1] * 13, 1, False),
+        # ... with the 6 of pair_rerun_min_keypoints (mean 0.19): a body, run again alone.
+        ([0.35] * 6 + [0.1] * 11, 2, False),
         (0.35, 1, True),  # a person from the pair alone
     ],
 )

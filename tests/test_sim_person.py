@@ -83,4 +83,5 @@ def test_bench_person_reports_with_and_without_a_person(capsys) -> None:
     assert list(rep["found"].values()) == [[], [LYING]]
     rows = rep["results"]
     assert len(rows) == 3 and all(r["n"] == 1 for r in rows)
-    assert rows[0]["what"].endswith("(0 found)") and rows[1]["what"].endswith("(1 found)")
+    assert rows[0]["what"].endswith("(1 person-like candidate(s), 0 found)")
+    assert rows[1]["what"].endswith("(2 person-like candidate(s), 1 found)")

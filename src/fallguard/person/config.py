@@ -93,6 +93,14 @@ class PersonConfig:
         real things score at most 0.16 in a pair; the body pieces whose better rotation
         alone reaches ``min_person_score`` at least 0.17, but for two (0.13, 0.15) of
         bodies found whole.
+    pair_rerun_min_keypoints : int
+        An unsure pair is run again alone only with at least this many keypoints of
+        ``min_keypoint_score`` or more: a body that its copy beside it scores low still
+        has most of its keypoints located with confidence, a thing in the unsure band
+        scores there from a few weak head keypoints. In models/README.md the lying bodies
+        whose rotation alone reaches ``min_person_score`` have 8 to 12 such keypoints in
+        the pair; the things scoring in the unsure band that way 3 and 4 (the others,
+        with 10 to 15, score at most 0.23 alone).
     min_keypoint_score : float
         Keypoints below this confidence are not placed in 3D nor used for the posture.
     depth_window_px : int
@@ -136,6 +144,7 @@ class PersonConfig:
     early_accept_score: float = 0.4
     pair_rotations: bool = True
     pair_min_score: float = 0.15
+    pair_rerun_min_keypoints: int = 6
     min_keypoint_score: float = 0.2
     depth_window_px: int = 3
     min_depth_keypoints: int = 3

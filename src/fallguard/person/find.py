@@ -771,8 +771,9 @@ def _best_pose(
 
     An elongated candidate's two rotations (its long axis both ways) are one run with
     ``cfg.pair_rotations`` (`_pair_pose`); a pair scoring at least ``cfg.pair_min_score``
-    but under ``cfg.min_person_score`` is run again on its chosen rotation alone (the copy
-    beside it lowers the score of some bodies), and the higher score is kept. Otherwise
+    but under ``cfg.min_person_score``, with at least ``cfg.pair_rerun_min_keypoints``
+    confident keypoints, is run again on its chosen rotation alone (the copy beside it
+    lowers the score of some bodies), and the higher score is kept. Otherwise
     (a squat candidate's four rotations: a sitting body scores much lower beside its
     copies, models/README.md) every rotation is one run, until one scores
     ``cfg.early_accept_score``.
@@ -782,7 +783,9 @@ def _best_pose(
     paired = cfg.pair_rotations and len(views) == 2 and max_runs >= 1
     if paired and views[0].size_wh_px == views[1].size_wh_px:
         k, pose = _pair_pose(frame, (views[0], views[1]), est)
-        if not cfg.pair_min_score <= pose.mean_score < cfg.min_person_score or max_runs < 2:
+        unsure = cfg.pair_min_score <= pose.mean_score < cfg.min_person_score
+        located = int(np.count_nonzero(pose.scores >= cfg.min_keypoint_score))
+        if not unsure or located < cfg.pair_rerun_min_keypoints or max_runs < 2:
             return (views[k], pose), 1
         alone = est.estimate(_crop(frame, views[k]))
         return (views[k], alone if alone.mean_score > pose.mean_score else pose), 2

@@ -121,6 +121,47 @@ def test_an_rgb_finding_attaches_to_its_detection_and_takes_its_body_pieces() ->
     assert out[1].depth[0].obj is ball and out[1].category == "other"
 
 
+@pytest.mark.parametrize(
+    ("posture", "kp_score", "centroid", "joins"),
+    [
+        (LYING, 0.6, (0.9, 0.0, 2.3), True),  # a leg beyond the body's box, 0.6 m off
+        (SITTING_ON_FLOOR, 0.6, (0.9, 0.0, 2.3), True),
+        (STANDING, 0.6, (0.9, 0.0, 2.3), False),  # not a hazard: a thing at its feet stays
+        (LYING, 0.2, (0.9, 0.0, 2.3), False),  # the keypoint is not confident
+        (LYING, 0.6, (0.9, 0.0, 3.4), False),  # under the keypoint, 1.5 m behind the body
+    ],
+)
+def test_a_piece_under_a_keypoint_of_a_person_on_the_floor_joins_it(
+    posture, kp_score, centroid, joins
+) -> None:
+    det = Detection2D((0.0, 0.0, 60.0, 40.0), 0, "person", 0.7)
+    piece = _piece(0, (80, 10, 110, 30), centroid)  # no overlap with the person's box
+    fused = [
+        _fused(1, "person", "person", _localized(det), box=det.box_px),
+        _fused(2, "unknown object", "other", None, [NamedDepthObject(piece)], piece.box_px),
+    ]
+    finding = _finding("rgb", 0, (), posture=posture, box=det.box_px)
+    kp_px = finding.keypoints_px.copy()
+    kp_px[15] = (95.0, 20.0)  # the left ankle, inside the piece's box
+    scores = finding.keypoint_scores.copy()
+    scores[15] = kp_score
+    finding = replace(finding, keypoints_px=kp_px, keypoint_scores=scores)
+    out = attach_people(fused, [finding], [piece], [det], FusionConfig())
+    assert len(out) == (1 if joins else 2)
+    assert [d.obj for d in out[0].depth] == ([piece] if joins else [])
+
+
+def test_simulated_lying_persons_legs_beyond_the_crop_are_not_things(pipeline) -> None:
+    # At 2.5 m, 40 degrees, the legs lie beyond the pose crop and their pieces outside the
+    # person's box; the ankles' keypoints fall in them.
+    frame, truth = render(person_scene("lying", 2.5, yaw_deg=40.0), noise=NoiseModel(), seed=0)
+    pipeline.semantic_map = map_from_truth(truth)
+    result = pipeline.process(frame)
+    h = _one_person_hazard(result)
+    assert h.severity is Severity.CRITICAL and h.evidence.person.posture == LYING
+    assert [x.label for x in result.hazards] == ["person"]
+
+
 def test_no_people_leaves_the_objects_unchanged() -> None:
     fused = [_fused(1, "cat", "animal")]
     assert attach_people(fused, [], [], []) is fused

@@ -126,6 +126,17 @@ class FusionConfig:
         an upright leg, cut off from the body by dark trousers or by the image's top edge
         (simulated legs standing 1-3 m ahead: 2.2 to 5 times). Squat things at a person's
         feet (a toy, a shoe, a box: at most about as tall as long) stay things.
+    person_piece_keypoint_score : float
+        A depth-only object joins a person found lying or sitting on the floor (a
+        `critical` hazard, whatever it holds) when a keypoint of that person scoring at
+        least this much lies in the object's box and the object lies within
+        ``person_piece_max_limb_m`` of a placed keypoint: a limb the pose model saw but
+        whose depth piece the body's candidate left out (a lying body's legs beyond its
+        crop). A standing person is not a hazard, so a thing at its feet is never joined
+        this way.
+    person_piece_max_limb_m : float
+        Largest distance of such a piece's centroid from the nearest placed keypoint,
+        metres: a leg's length (about 0.53 of a 1.7 m adult's height).
     """
 
     min_box_overlap: float = 0.3
@@ -138,6 +149,8 @@ class FusionConfig:
     classifier_override_probability: float = 0.6
     grouping: GroupingConfig = field(default_factory=GroupingConfig)
     person_piece_min_upright: float = 2.0
+    person_piece_keypoint_score: float = 0.3
+    person_piece_max_limb_m: float = 0.9
 
 
 @dataclass

@@ -14,10 +14,12 @@ the higher mean keypoint confidence is kept.
 Either way, the depth-only objects that are pieces of the same body (a leg or an arm the
 depth segmentation cut off: its box overlaps the person's by ``min_box_overlap`` and its
 centroid is within ``max_distance_m`` of one of the person's keypoints in 3D) join the
-person, so that no part of a person is reported as a thing. A detector's person box, with
-or without a finding (the pose model rarely scores a body cut at the knees by the image's
-top edge), also takes the upright depth-only pieces in it: a standing person's legs
-(``FusionConfig.person_piece_min_upright``).
+person, so that no part of a person is reported as a thing. For a person lying or sitting
+on the floor, a piece holding one of its confident keypoints in its box and within a leg's
+length of a placed keypoint joins as well (a lying body's legs beyond the pose crop). A
+detector's person box, with or without a finding (the pose model rarely scores a body cut
+at the knees by the image's top edge), also takes the upright depth-only pieces in it: a
+standing person's legs (``FusionConfig.person_piece_min_upright``).
 """
 
 from __future__ import annotations
@@ -139,12 +141,26 @@ def _near_keypoints(obj: FusedObject, finding: PersonFinding, max_distance_m: fl
     return float(np.min(np.linalg.norm(kp - obj.position_camera_m, axis=1))) <= max_distance_m
 
 
+def _under_keypoint(obj: FusedObject, finding: PersonFinding, cfg: FusionConfig) -> bool:
+    """Whether the depth-only ``obj`` is a limb of ``finding``, a person on the floor: one of
+    its confident keypoints in ``obj``'s box, ``obj`` within a leg's length of a placed one
+    (``FusionConfig.person_piece_keypoint_score``, ``person_piece_max_limb_m``)."""
+    if not finding.on_floor:
+        return False
+    x0, y0, x1, y1 = obj.box_px
+    kp = finding.keypoints_px[finding.keypoint_scores >= cfg.person_piece_keypoint_score]
+    inside = (kp[:, 0] >= x0) & (kp[:, 0] <= x1) & (kp[:, 1] >= y0) & (kp[:, 1] <= y1)
+    return bool(inside.any()) and _near_keypoints(obj, finding, cfg.person_piece_max_limb_m)
+
+
 def _with_body_pieces(
     out: list[FusedObject], k: int, cfg: FusionConfig, floor: FloorPlane | None
 ) -> list[FusedObject]:
     """``out`` with the depth-only pieces of the person ``out[k]``'s body joined to it:
-    near the pose model's keypoints, or upright legs of a detector's person box."""
+    near the pose model's keypoints, upright legs of a detector's person box, or limbs
+    under the keypoints of a person on the floor."""
     person = out[k]
+    finding = person.person
     pieces = [
         j
         for j, o in enumerate(out)
@@ -152,10 +168,15 @@ def _with_body_pieces(
         and o.rgb is None
         and o.person is None
         and o.depth
-        and box_overlap_min(o.box_px, person.box_px) >= cfg.min_box_overlap
         and (
-            (person.person is not None and _near_keypoints(o, person.person, cfg.max_distance_m))
-            or _upright_leg(o, person, cfg)
+            (
+                box_overlap_min(o.box_px, person.box_px) >= cfg.min_box_overlap
+                and (
+                    (finding is not None and _near_keypoints(o, finding, cfg.max_distance_m))
+                    or _upright_leg(o, person, cfg)
+                )
+            )
+            or (finding is not None and _under_keypoint(o, finding, cfg))
         )
     ]
     return _replace_by_person(out, [k, *pieces], person.person, floor) if pieces else out

@@ -298,6 +298,11 @@ def marker_changes(
     return out
 
 
+#: Queue (ROS 1) or history depth (ROS 2) of a node's marker topic: each array of a
+#: :class:`MarkerStream` holds changes, so losing one from a full queue matters.
+MARKER_QUEUE_DEPTH = 10
+
+
 class MarkerStream:
     """The messages of a node's marker topic: each frame's changes, the whole state when due.
 

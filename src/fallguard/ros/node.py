@@ -58,13 +58,10 @@ from fallguard.output.node_core import (
     payload_text,
     run_worker,
 )
-from fallguard.output.scene_markers import MarkerMsgTypes, MarkerStream
+from fallguard.output.scene_markers import MARKER_QUEUE_DEPTH, MarkerMsgTypes, MarkerStream
 from fallguard.ros.env import import_rospy
 from fallguard.runtime import tune_process
 from fallguard.tracking import HazardMap, HazardMapConfig, TrackedHazard
-
-#: Queue of ~markers per subscriber (each array holds changes: losing one matters).
-MARKERS_QUEUE_SIZE = 10
 
 log = logging.getLogger(__name__)
 
@@ -210,7 +207,7 @@ class FallguardNode:
         self.pub_markers = rospy.Publisher(
             "~markers",
             MarkerArray,
-            queue_size=MARKERS_QUEUE_SIZE,
+            queue_size=MARKER_QUEUE_DEPTH,
             subscriber_listener=_OnSubscribe(),
         )
         self.pub_alarms = rospy.Publisher("~alarms", String, queue_size=20)

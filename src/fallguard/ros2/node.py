@@ -73,6 +73,7 @@ from fallguard.output.node_core import (
     run_worker,
 )
 from fallguard.output.scene_markers import (
+    MARKER_QUEUE_DEPTH,
     DetectionSpec,
     MarkerMsgTypes,
     MarkerStream,
@@ -86,8 +87,6 @@ from fallguard.tracking import HazardMap, HazardMapConfig, TrackedHazard
 from fallguard.vocab.hazard import Severity
 
 NODE_NAME = "fallguard"
-#: History depth of ~/markers (each array holds changes: losing one matters).
-MARKERS_QUEUE_DEPTH = 10
 
 
 @dataclass
@@ -393,7 +392,7 @@ class FallguardNode:
             "markers": n.create_lifecycle_publisher(
                 MarkerArray,
                 "~/markers",
-                MARKERS_QUEUE_DEPTH,
+                MARKER_QUEUE_DEPTH,
                 event_callbacks=PublisherEventCallbacks(matched=self._on_markers_matched),
             ),
             "detections": n.create_lifecycle_publisher(Detection3DArray, "~/detections", 5),

@@ -50,7 +50,7 @@ def test_detector_agreement_f1_and_worst_image() -> None:
     ref = _Boxes([[box, _det((20, 20, 30, 30))], [box], []])
     test = _Boxes([[box], [box], []])
     agreement = detector_agreement(ref, test, images)
-    assert (agreement.float32_boxes, agreement.int8_boxes, agreement.matched) == (3, 2, 2)
+    assert (agreement.float32_boxes, agreement.test_boxes, agreement.matched) == (3, 2, 2)
     assert agreement.f1 == pytest.approx(0.8)
     assert (agreement.worst_image, agreement.worst_image_f1) == ("im0", pytest.approx(2 / 3))
 

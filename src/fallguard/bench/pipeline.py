@@ -99,21 +99,43 @@ def _frames(n_random: int) -> list[tuple[str, Any, Any]]:
     return out
 
 
+#: How the bench rows name the precisions.
+PRECISION_NAMES = {"float32": "float32", "int8": "INT8", "bfloat16": "bfloat16"}
+
+
+def _runnable_precisions(filename: str) -> list[str]:
+    """The precisions of bundled model `filename` that run here: float32; int8 when its
+    file is bundled; bfloat16 on a CPU with native bfloat16."""
+    from fallguard.models._openvino import native_bfloat16
+    from fallguard.models.paths import models_dir, precision_file
+
+    out = ["float32"]
+    if (models_dir() / precision_file(filename, "int8")).is_file():
+        out.append("int8")
+    if native_bfloat16():
+        out.append("bfloat16")
+    return out
+
+
 def _settings(threads: int) -> list[tuple[str, Any]]:
     """The default and the alternatives its choices are made from."""
     from dataclasses import replace
 
-    from fallguard.models.paths import models_dir, precision_file
+    from fallguard.models.paths import resolve_precision
     from fallguard.pipeline import PipelineConfig
 
     base = PipelineConfig(threads=threads)
+    other_threads = threads if base.detector_threads_used() == 1 else 1
     out = [
         ("default", base),
         ("all depth objects classified", replace(base, classify_matched_objects=True)),
         ("no person stage", replace(base, find_people=False)),
         ("serial paths", replace(base, parallel_paths=False)),
         ("parallel, classify while detecting", replace(base, classify_while_detecting=True)),
-        ("parallel, 1-thread detector", replace(base, detector_threads=1)),
+        (
+            f"parallel, {other_threads}-thread detector",
+            replace(base, detector_threads=other_threads),
+        ),
         ("parallel, 1-thread classifier", replace(base, classifier_threads=1)),
         # Each model on one core: less CPU per forward pass (no thread hand-offs), and
         # classifying while detecting puts the classifier on the core the depth path frees.
@@ -124,15 +146,14 @@ def _settings(threads: int) -> list[tuple[str, Any]]:
         ),
     ]
     for field, filename, what in (
-        ("detector_precision", "nanodet.onnx", "INT8 detector"),
-        ("classifier_precision", "efficientnet_lite0.onnx", "INT8 classifier"),
+        ("detector_precision", "nanodet.onnx", "detector"),
+        ("classifier_precision", "efficientnet_lite0.onnx", "classifier"),
     ):
-        default = getattr(base, field)
-        other = "float32" if default == "int8" else "int8"
-        if (models_dir() / precision_file(filename, other)).is_file():
-            name = what if other == "int8" else what.replace("INT8", "float32")
-            overrides: dict[str, Any] = {field: other}
-            out.append((name, replace(base, **overrides)))
+        default = resolve_precision(getattr(base, field))
+        for other in _runnable_precisions(filename):
+            if other != default:
+                overrides: dict[str, Any] = {field: other}
+                out.append((f"{PRECISION_NAMES[other]} {what}", replace(base, **overrides)))
     return out
 
 
@@ -171,6 +192,17 @@ def _references(args: argparse.Namespace) -> list[dict[str, Any]]:
     )
     rng = np.random.default_rng(0)
     a, b = rng.random((KERNEL_N, KERNEL_N)), rng.random((KERNEL_N, KERNEL_N))
+    extra = []
+    if "bfloat16" in _runnable_precisions("nanodet.onnx"):
+        det16 = load_detector(
+            "nanodet", precision="bfloat16", config=DetectorConfig(intra_op_threads=args.threads)
+        )
+        extra.append(
+            measurement(
+                "NanoDet bfloat16 alone (OpenVINO, chelsea frame)",
+                time_ms(lambda: det16.detect(frame), args.repeats, args.warmup),
+            )
+        )
     return [
         measurement(
             "reference: NanoDet float32 alone (chelsea frame)",
@@ -180,6 +212,7 @@ def _references(args: argparse.Namespace) -> list[dict[str, Any]]:
             f"reference: numpy {KERNEL_N}x{KERNEL_N} float64 matmul",
             time_ms(lambda: a @ b, 5 * args.repeats, args.warmup),
         ),
+        *extra,
     ]
 
 

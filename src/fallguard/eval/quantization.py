@@ -1,10 +1,11 @@
-"""Agreement of the INT8 models with their float32 originals.
+"""Agreement of the reduced-precision models with their float32 originals.
 
-    fallguard eval quantization [--json OUT]
+    fallguard eval quantization [--precision int8|bfloat16 ...] [--json OUT]
 
-The INT8 files (``models/*.int8.onnx``, built by ``tools/quantize_models.py``) are kept as
-a default only when they agree with float32 on a fixed image set that the calibration did
-not see:
+The reduced precisions are the INT8 files (``models/*.int8.onnx``, built by
+``tools/quantize_models.py``) and bfloat16 inference of the float32 files on OpenVINO
+(CPUs with native bfloat16). Each is kept as a default only when it agrees with float32 on
+a fixed image set that the INT8 calibration did not see:
 
 - detector: F1 of the INT8 boxes against the float32 boxes (same class, IoU >= 0.5, one
   to one, greedy by IoU), at the pipeline's score threshold, over simulated frames, the
@@ -29,7 +30,9 @@ import numpy as np
 
 from fallguard.errors import InputError
 
-DESCRIPTION = "INT8 models against float32: detector box F1, classifier top-1 agreement"
+DESCRIPTION = "INT8 / bfloat16 models against float32: detector box F1, classifier top-1"
+#: The precisions checked against float32.
+REDUCED_PRECISIONS = ("int8", "bfloat16")
 DETECTOR_MIN_F1 = 0.97
 CLASSIFIER_MIN_TOP1 = 0.95
 MATCH_IOU = 0.5
@@ -156,24 +159,26 @@ def box_matches(reference: Sequence[Any], test: Sequence[Any], min_iou: float = 
 
 @dataclass
 class DetectorAgreement:
-    """Boxes of the float32 and the INT8 detector over a set, and their one-to-one matches."""
+    """Boxes of the float32 and the tested (INT8 or bfloat16) detector over a set, and their
+    one-to-one matches."""
 
     images: int
     float32_boxes: int
-    int8_boxes: int
+    test_boxes: int
     matched: int
     worst_image: str
     worst_image_f1: float
 
     @property
     def f1(self) -> float:
-        total = self.float32_boxes + self.int8_boxes
+        total = self.float32_boxes + self.test_boxes
         return 1.0 if total == 0 else 2.0 * self.matched / total
 
 
 @dataclass
 class ClassifierAgreement:
-    """Top-1 labels (and the naming vote's category) of float32 and INT8 on the same crops."""
+    """Top-1 labels (and the naming vote's category) of float32 and the tested precision on
+    the same crops."""
 
     crops: int
     top1_agree: int
@@ -229,38 +234,64 @@ def classifier_agreement(
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--precision",
+        choices=REDUCED_PRECISIONS,
+        action="append",
+        help="the precision checked (repeat for more; default: each that can run here)",
+    )
     parser.add_argument("--detector-int8", type=Path, help="INT8 NanoDet (default: bundled)")
     parser.add_argument("--classifier-int8", type=Path, help="INT8 classifier (default: bundled)")
     parser.add_argument("--data", type=Path, help="shared data folder (default ../shared/data)")
     parser.add_argument("--json", type=Path, metavar="OUT", help="also write the figures here")
 
 
+def runnable_precisions() -> list[str]:
+    """The reduced precisions this machine can check: int8 when both bundled INT8 files are
+    present, bfloat16 when OpenVINO reports native bfloat16 on this CPU."""
+    from fallguard.models._openvino import native_bfloat16
+    from fallguard.models.classifier import CLASSIFIER_FILES, DEFAULT_CLASSIFIER
+    from fallguard.models.nanodet import NANODET_FILE
+    from fallguard.models.paths import models_dir, precision_file
+
+    out = []
+    files = (NANODET_FILE, CLASSIFIER_FILES[DEFAULT_CLASSIFIER])
+    if all((models_dir() / precision_file(f, "int8")).is_file() for f in files):
+        out.append("int8")
+    if native_bfloat16():
+        out.append("bfloat16")
+    return out
+
+
 def evaluate(
-    detector_int8: Path | None = None,
-    classifier_int8: Path | None = None,
+    precision: str = "int8",
+    detector_file: Path | None = None,
+    classifier_file: Path | None = None,
     data: Path | None = None,
 ) -> dict[str, Any]:
-    """Both agreements (module doc) and whether each passes, as a JSON-able dict."""
+    """Both agreements (module doc) of `precision` against float32 and whether each passes,
+    as a JSON-able dict. ``detector_file`` / ``classifier_file``: the files run in
+    `precision` (default: the bundled ones; for bfloat16, the float32 files)."""
     from fallguard.models.classifier import Classifier
     from fallguard.models.detector import load_detector
     from fallguard.pipeline.config import PipelineConfig
 
+    if precision not in REDUCED_PRECISIONS:
+        raise InputError("precision", f"choose from {REDUCED_PRECISIONS}, not {precision!r}")
     cfg = PipelineConfig()
     images = agreement_images(data)
     crops = pipeline_crops(images, cfg)
     threshold = cfg.detector_score_threshold
     det32 = load_detector("nanodet", precision="float32", score_threshold=threshold)
-    det8 = load_detector(
-        "nanodet",
-        detector_int8,
-        precision=None if detector_int8 else "int8",
-        score_threshold=threshold,
+    det_test = load_detector(
+        "nanodet", detector_file, precision=precision, score_threshold=threshold
     )
-    det = detector_agreement(det32, det8, images)
+    det = detector_agreement(det32, det_test, images)
     clf32 = Classifier(precision="float32")
-    clf8 = Classifier(classifier_int8, precision="int8")
-    clf = classifier_agreement(clf32, clf8, crops, cfg.naming)
+    clf_test = Classifier(classifier_file, precision=precision)
+    clf = classifier_agreement(clf32, clf_test, crops, cfg.naming)
     return {
+        "precision": precision,
         "detector": {
             **asdict(det),
             "f1": round(det.f1, 4),
@@ -280,26 +311,43 @@ def evaluate(
 def format_figures(figures: dict[str, Any]) -> str:
     """The figures of `evaluate` as a few lines."""
     d, c = figures["detector"], figures["classifier"]
+    name = figures["precision"] if figures["precision"] != "int8" else "INT8"
     return "\n".join(
         [
-            f"detector   INT8 vs float32 on {d['images']} images: F1 {d['f1']:.3f} "
-            f"({d['matched']} matched of {d['float32_boxes']} float32 / {d['int8_boxes']} INT8 "
-            f"boxes; worst {d['worst_image']!r} {d['worst_image_f1']:.2f}) "
+            f"detector   {name} vs float32 on {d['images']} images: F1 {d['f1']:.3f} "
+            f"({d['matched']} matched of {d['float32_boxes']} float32 / {d['test_boxes']} "
+            f"{name} boxes; worst {d['worst_image']!r} {d['worst_image_f1']:.2f}) "
             f"{'passes' if d['passes'] else 'FAILS'} (>= {d['min_f1']})",
-            f"classifier INT8 vs float32 on {c['crops']} pipeline crops: top-1 {c['top1']:.3f}, "
-            f"category {c['category']:.3f} "
+            f"classifier {name} vs float32 on {c['crops']} pipeline crops: top-1 "
+            f"{c['top1']:.3f}, category {c['category']:.3f} "
             f"{'passes' if c['passes'] else 'FAILS'} (>= {c['min_top1']})",
         ]
     )
 
 
 def run(args: argparse.Namespace) -> int:
+    precisions = args.precision or runnable_precisions()
+    if not precisions:
+        print(
+            "error: no reduced precision runs here (no bundled INT8 files, no native "
+            "bfloat16 on this CPU)"
+        )
+        return 2
+    results = []
     try:
-        figures = evaluate(args.detector_int8, args.classifier_int8, args.data)
+        for precision in precisions:
+            int8 = precision == "int8"
+            figures = evaluate(
+                precision,
+                args.detector_int8 if int8 else None,
+                args.classifier_int8 if int8 else None,
+                args.data,
+            )
+            print(format_figures(figures))
+            results.append(figures)
     except InputError as exc:
         print(f"error: {exc}")
         return 2
-    print(format_figures(figures))
     if args.json:
-        args.json.write_text(json.dumps(figures, indent=2) + "\n", encoding="utf-8")
-    return 0 if figures["detector"]["passes"] and figures["classifier"]["passes"] else 1
+        args.json.write_text(json.dumps(results, indent=2) + "\n", encoding="utf-8")
+    return 0 if all(f["detector"]["passes"] and f["classifier"]["passes"] for f in results) else 1

@@ -23,6 +23,7 @@ from fallguard.models.paths import (
     bundled_model,
     existing_file,
     precision_file,
+    resolve_precision,
 )
 from fallguard.models.types import Classification
 
@@ -95,7 +96,8 @@ class Classifier:
     allow_spinning : idle onnxruntime threads busy-wait between runs (see
         `fallguard.models._onnx.make_session`).
     precision : "float32" or "int8": which bundled file of `name` when `path` is None
-        (only Lite0 is quantized, by tools/quantize_models.py).
+        (only Lite0 is quantized, by tools/quantize_models.py); "bfloat16": the float32
+        file (or `path`) on OpenVINO with bfloat16 inference.
     """
 
     def __init__(
@@ -108,6 +110,8 @@ class Classifier:
         precision: str = DEFAULT_CLASSIFIER_PRECISION,
     ) -> None:
         _check_name(name)
+        precision = resolve_precision(precision)
+        self.precision = precision
         if path is None:
             self.path = bundled_model(precision_file(CLASSIFIER_FILES[name], precision))
         else:
@@ -115,7 +119,9 @@ class Classifier:
         self.name = name
         self.center_crop = center_crop
         self.classes: tuple[ImageNetClass, ...] = imagenet_classes()
-        self.session = make_session(self.path, intra_op_threads, allow_spinning=allow_spinning)
+        self.session = make_session(
+            self.path, intra_op_threads, allow_spinning=allow_spinning, precision=precision
+        )
         inp = self.session.get_inputs()[0]
         shape = inp.shape
         if len(shape) != 4 or shape[1] != 3 or not isinstance(shape[2], int):

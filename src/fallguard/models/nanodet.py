@@ -26,6 +26,7 @@ from fallguard.models.paths import (
     bundled_model,
     existing_file,
     precision_file,
+    resolve_precision,
 )
 from fallguard.models.postprocess import DetectorConfig, select_candidates, to_detections
 from fallguard.models.types import Detection2D
@@ -106,7 +107,8 @@ class NanoDetDetector:
     config : DetectorConfig (``input_size_px`` other than 416 is refused: the graph is fixed).
     class_names : labels of the 80 outputs.
     letterbox_input : keep the aspect ratio with padding instead of stretching.
-    precision : "float32" or "int8": which bundled file when `path` is None.
+    precision : "float32" or "int8": which bundled file when `path` is None; "bfloat16":
+        the float32 file (or `path`) on OpenVINO with bfloat16 inference.
     """
 
     name = "nanodet"
@@ -121,6 +123,8 @@ class NanoDetDetector:
     ) -> None:
         from fallguard.models.labels import coco_names
 
+        precision = resolve_precision(precision)
+        self.precision = precision
         if path is None:
             self.path = bundled_model(precision_file(NANODET_FILE, precision))
         else:
@@ -131,7 +135,10 @@ class NanoDetDetector:
         if self.config.input_size_px not in (None, NANODET_INPUT_PX):
             raise InputError("input_size_px", f"NanoDet's graph is fixed at {NANODET_INPUT_PX}")
         self.session = make_session(
-            self.path, self.config.intra_op_threads, allow_spinning=self.config.allow_spinning
+            self.path,
+            self.config.intra_op_threads,
+            allow_spinning=self.config.allow_spinning,
+            precision=precision,
         )
         inp = self.session.get_inputs()[0]
         self.input_name = inp.name

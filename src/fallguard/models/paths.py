@@ -34,14 +34,35 @@ def bundled_model(filename: str) -> Path:
     return path
 
 
-#: Numeric precisions of the bundled models: the float32 original and its INT8 static
-#: quantization (``tools/quantize_models.py``, checked by ``fallguard eval quantization``).
-PRECISIONS = ("float32", "int8")
+#: Numeric precisions of the bundled models: the float32 original, its INT8 static
+#: quantization (``tools/quantize_models.py``) and bfloat16 inference of the float32 file on
+#: OpenVINO (CPUs with native bfloat16 only); both checked by ``fallguard eval quantization``.
+PRECISIONS = ("float32", "int8", "bfloat16")
+#: A precision setting that picks bfloat16 where the CPU has it natively, else float32.
+AUTO_PRECISION = "auto"
+#: Precisions that run the float32 file (the runtime changes the arithmetic, not the file).
+FLOAT32_FILE_PRECISIONS = ("float32", "bfloat16")
 INT8_SUFFIX = ".int8"
-#: The bundled files taken when no path is given: INT8 only where it agrees with float32
-#: and pays (``models/README.md``: ``fallguard eval quantization``, ``fallguard bench``).
-DEFAULT_NANODET_PRECISION = "float32"
+#: The defaults: a reduced precision only where it agrees with float32 and pays
+#: (``models/README.md``: ``fallguard eval quantization``, ``fallguard bench pipeline``).
+#: NanoDet in bfloat16 agrees (box F1 1.000); the classifier does not (top-1 0.934 < 0.95),
+#: nor does either in INT8.
+DEFAULT_NANODET_PRECISION = AUTO_PRECISION
 DEFAULT_CLASSIFIER_PRECISION = "float32"
+
+
+def resolve_precision(precision: str) -> str:
+    """`precision` with ``"auto"`` replaced by ``"bfloat16"`` when OpenVINO is installed and
+    the CPU has native bfloat16 (Intel AMX or AVX-512 BF16), else by ``"float32"``;
+    InputError for an unknown precision."""
+    from fallguard.models._openvino import native_bfloat16
+
+    if precision == AUTO_PRECISION:
+        return "bfloat16" if native_bfloat16() else "float32"
+    if precision not in PRECISIONS:
+        choices = (*PRECISIONS, AUTO_PRECISION)
+        raise InputError("precision", f"unknown precision {precision!r} (choose from {choices})")
+    return precision
 
 
 def precision_file(filename: str, precision: str) -> str:
@@ -50,9 +71,8 @@ def precision_file(filename: str, precision: str) -> str:
     ``precision_file("nanodet.onnx", "int8") == "nanodet.int8.onnx"``; InputError for an
     unknown precision.
     """
-    if precision not in PRECISIONS:
-        raise InputError("precision", f"unknown precision {precision!r} (choose from {PRECISIONS})")
-    if precision == "float32":
+    precision = resolve_precision(precision)
+    if precision in FLOAT32_FILE_PRECISIONS:
         return filename
     stem, dot, ext = filename.rpartition(".")
     return f"{stem}{INT8_SUFFIX}{dot}{ext}"

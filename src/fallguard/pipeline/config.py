@@ -38,15 +38,17 @@ class PipelineConfig:
     detector_score_threshold : float
         Keep boxes at least this confident.
     detector_precision : str
-        "float32" or "int8": which bundled NanoDet file (without ``detector_path``). The
+        "float32" or "int8": which bundled NanoDet file (without ``detector_path``);
+        "bfloat16": the float32 file on OpenVINO with bfloat16 inference (CPUs with native
+        bfloat16 only); "auto" (default): bfloat16 where the CPU has it, else float32. The
         default is the one ``models/README.md`` justifies (agreement and speed measured by
         ``fallguard eval quantization`` and ``fallguard bench pipeline``).
     classifier : str
         ImageNet classifier ("efficientnet-lite0" bundled); "none" disables naming.
     classifier_path : str or None
     classifier_precision : str
-        "float32" or "int8": which bundled classifier file (without ``classifier_path``);
-        as ``detector_precision``.
+        As ``detector_precision``, for the classifier; the default is float32 (bfloat16
+        does not pass the agreement check).
     classify_matched_objects : bool
         Also classify depth objects that a detector box already explains. Off by
         default: the fusion keeps the detector's label for them unless the classifier is
@@ -78,7 +80,10 @@ class PipelineConfig:
     threads : int
         CPU threads per model forward pass.
     detector_threads : int or None
-        Threads of the detector's forward pass; None: ``threads``.
+        Threads of the detector's forward pass; None: 1 for a bfloat16 detector (OpenVINO)
+        beside the depth path (``parallel_paths``): each then has a core, which ``fallguard
+        bench pipeline`` measured 4 % faster with 7 % less CPU than 2 threads; else
+        ``threads``.
     classifier_threads : int or None
         Threads of the classifier's forward pass; None: ``threads``.
     footprint_points : int
@@ -114,6 +119,19 @@ class PipelineConfig:
     classifier_threads: int | None = None
     footprint_points: int = 400
     parallel_paths: bool = True
+
+    def detector_threads_used(self) -> int:
+        """The detector's forward-pass threads (``detector_threads`` with None resolved)."""
+        if self.detector_threads is not None:
+            return self.detector_threads
+        from fallguard.models.paths import resolve_precision
+
+        own_core = (
+            self.parallel_paths
+            and self.detector == "nanodet"
+            and resolve_precision(self.detector_precision) == "bfloat16"
+        )
+        return 1 if own_core else self.threads
 
     @classmethod
     def from_file(cls, path: str | Path) -> PipelineConfig:

@@ -76,7 +76,7 @@ class Pipeline:
             cfg.detector,
             cfg.detector_path,
             score_threshold=cfg.detector_score_threshold,
-            intra_op_threads=cfg.detector_threads or cfg.threads,
+            intra_op_threads=cfg.detector_threads_used(),
             allow_spinning=False,
             precision=cfg.detector_precision if cfg.detector == "nanodet" else None,
         )

@@ -20,6 +20,10 @@ and the classifier's top-k labels. Per frame:
 3. :meth:`NameCache.update` records this frame's labels and positions; things not seen for
    ``track_forget_frames`` frames are forgotten.
 
+The cache also holds the sequence's :class:`fallguard.naming.cleared.PoseMemory`
+(``pose_memory``, matched with the same ``track_*`` settings): the person-like depth
+candidates in which the pose model clearly found no person.
+
 Without a camera pose nothing is matched (camera coordinates change as the robot moves).
 The name itself is chosen from the labels as for a fresh classification
 (:func:`fallguard.naming.name.choose_name`, with the object's current size).
@@ -113,10 +117,15 @@ class NameCache:
     POSITION_WINDOW = 10
 
     def __init__(self, config: NamingConfig | None = None) -> None:
-        self.config = config or NamingConfig()
+        from fallguard.naming.cleared import PoseMemory
+
+        self.config = cfg = config or NamingConfig()
         self.things: dict[int, NamedThing] = {}
         self.frame = 0
         self._next_id = 1
+        self.pose_memory = PoseMemory(
+            cfg.track_match_radius_m, cfg.track_max_size_change, cfg.track_recheck_frames
+        )
 
     def to_json(self) -> dict[str, Any]:
         """The cache's things and counters, JSON-able and exact (a resumed ``fallguard run``
@@ -124,6 +133,7 @@ class NameCache:
         return {
             "frame": self.frame,
             "next_id": self._next_id,
+            "pose_memory": self.pose_memory.to_json(),
             "things": [
                 {
                     "thing_id": t.thing_id,
@@ -146,6 +156,7 @@ class NameCache:
         out = cls(config)
         out.frame = int(data.get("frame", 0))
         out._next_id = int(data.get("next_id", 1))
+        out.pose_memory.load_json(data.get("pose_memory", {}))
         for d in data.get("things", []):
             positions = [np.asarray(p, np.float64) for p in d["positions"]]
             thing = NamedThing(

@@ -118,6 +118,12 @@ class PersonConfig:
         when the shoulders are at most this high, above ``lying_max_height_m``. An adult's
         shoulders are about 0.55-0.65 m above the seat, so 0.5-0.7 m sitting on the floor,
         1 m or more on a chair and 1.2 m or more standing.
+    memory_max_score : float
+        In a sequence (`fallguard.naming.cleared`), a depth candidate whose best pose
+        score is under this is remembered as "no person here" and not tried again while
+        it stays the same thing, until the name cache's re-check (``[naming]
+        track_recheck_frames``). Below the lowest score of a body piece or a body found
+        whole in a pair (0.13, models/README.md); 0: nothing is remembered.
     """
 
     min_box_score: float = 0.3
@@ -151,3 +157,4 @@ class PersonConfig:
     lying_max_height_m: float = 0.5
     sitting_max_hip_height_m: float = 0.35
     sitting_max_shoulder_height_m: float = 0.8
+    memory_max_score: float = 0.12

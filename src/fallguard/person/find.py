@@ -92,6 +92,9 @@ class PersonCandidate:
         (``PersonConfig.body_length_m`` x ``body_width_m``): the sum of the absolute logs
         of the ratios of length and width, 0 for a person box. `find_people` tries the
         candidates with the smallest first, within its budget of pose runs.
+    length_m : float
+        A depth candidate's footprint length on the floor (m; 0 for a person box): its
+        size for `fallguard.naming.cleared`.
     """
 
     box_px: tuple[float, float, float, float]
@@ -100,6 +103,7 @@ class PersonCandidate:
     mask: np.ndarray | None = None
     members: tuple[int, ...] = ()
     body_deviation: float = 0.0
+    length_m: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -390,12 +394,14 @@ def depth_candidates(
                 boxes = np.array([objects[i].box_px for i in group], np.float64)
                 box = _float_box((*boxes[:, :2].min(axis=0), *boxes[:, 2:].max(axis=0)))
                 dev = _body_deviation(length, width, cfg)
-                out.append(PersonCandidate(box, "depth", main, mask, tuple(group), dev))
+                out.append(PersonCandidate(box, "depth", main, mask, tuple(group), dev, length))
     for i in seen:
         o = objects[i]
         if is_person_sized(o, cfg)[0] and not (i in feet and _stands_up([feet[i]], cfg)):
-            dev = _body_deviation(*_length_width(o), cfg)
-            out.append(PersonCandidate(_float_box(o.box_px), "depth", i, o.mask, (i,), dev))
+            length, width = _length_width(o)
+            dev = _body_deviation(length, width, cfg)
+            box = _float_box(o.box_px)
+            out.append(PersonCandidate(box, "depth", i, o.mask, (i,), dev, length))
     return out
 
 
@@ -663,12 +669,31 @@ def posture_from_heights(heights_m: np.ndarray, cfg: PersonConfig) -> tuple[str,
     return STANDING, f"{text} (hips or upper body above the floor)"
 
 
+def candidate_position_world_m(
+    members: Sequence[int], objects: Sequence[DepthObject]
+) -> np.ndarray | None:
+    """Mean world centroid (3,) of the depth objects ``members`` (indices into
+    ``objects``), weighted by their points; None when one has no world position."""
+    points = []
+    weights = []
+    for i in members:
+        c = objects[i].centroid_world_m
+        if c is None:
+            return None
+        points.append(np.asarray(c, dtype=np.float64))
+        weights.append(float(max(1, objects[i].n_points)))
+    if not points:
+        return None
+    return np.average(np.stack(points), axis=0, weights=weights)
+
+
 def find_people(
     frame: Frame,
     floor: FloorPlane,
     candidates: Sequence[PersonCandidate],
     estimator: PoseEstimator | None = None,
     config: PersonConfig | None = None,
+    scores: dict[int, float] | None = None,
 ) -> list[PersonFinding]:
     """Run the pose model on the candidates; the people among them, placed in 3D.
 
@@ -685,6 +710,8 @@ def find_people(
     candidates : from `person_box_candidates` and `depth_candidates`.
     estimator : the pose model; None loads the bundled one once.
     config : thresholds; None takes the defaults.
+    scores : when given, filled with the best pose score of every candidate tried (by
+        its index in `candidates`), a person or not.
 
     Returns
     -------
@@ -710,6 +737,8 @@ def find_people(
             continue
         best, runs = _best_pose(frame, floor, c, est, cfg, runs_left)
         runs_left -= runs
+        if best is not None and scores is not None:
+            scores[k] = float(best[1].mean_score)
         if best is None or best[1].mean_score < cfg.min_person_score:
             continue
         found[k] = _finding(frame, floor, c, *best, cfg)

@@ -36,6 +36,7 @@ from fallguard.fusion.fuse import associate, build_fused
 from fallguard.fusion.people import attach_people
 from fallguard.models.types import Detection2D
 from fallguard.naming.cache import Assignment, NameCache
+from fallguard.naming.cleared import PoseMemory
 from fallguard.naming.config import NamingConfig
 from fallguard.naming.name import (
     NamedDepthObject,
@@ -43,7 +44,14 @@ from fallguard.naming.name import (
     name_depth_objects,
     pipeline_crop,
 )
-from fallguard.person import PersonFinding, depth_candidates, find_people, person_box_candidates
+from fallguard.person import (
+    PersonCandidate,
+    PersonFinding,
+    depth_candidates,
+    find_people,
+    person_box_candidates,
+)
+from fallguard.person.find import candidate_position_world_m
 from fallguard.pipeline.config import PipelineConfig
 from fallguard.pipeline.result import DetectionResult
 from fallguard.rgb.localize import LocalizedDetection, localize_detections
@@ -174,7 +182,10 @@ class Pipeline:
         localized = self._localize(frame, depth_frame, detections, floor, warnings)
         timings["localization"] = _ms(t)
         t = time.perf_counter()
-        people = self._find_people(frame, depth_frame, floor, objects, detections, place, warnings)
+        memory = names.pose_memory if names is not None else None
+        people = self._find_people(
+            frame, depth_frame, floor, objects, detections, place, warnings, memory
+        )
         timings["person"] = _ms(t)
 
         t = time.perf_counter()
@@ -334,6 +345,7 @@ class Pipeline:
         detections: list[Detection2D],
         place: list[tuple[str, str] | None],
         warnings: list[str],
+        memory: PoseMemory | None = None,
     ) -> list[PersonFinding]:
         """The people among the person boxes and the person-sized depth objects (none
         when the stage is off or nothing in view could be a person).
@@ -341,7 +353,9 @@ class Pipeline:
         The depth objects that the range, height, map or structure rules rule out by their
         place are left out before the candidates are grouped (as they are not classified):
         a body on the floor is not on a table, nor part of a wall, and their footprints
-        are not measured."""
+        are not measured. With the sequence's ``memory`` (and a camera pose), depth
+        candidates in which the pose model clearly found no person are not tried again
+        (`fallguard.naming.cleared`)."""
         if self.pose is None:
             return []
         pcfg = self.config.person
@@ -349,15 +363,34 @@ class Pipeline:
         if depth_frame is not None:
             free = [i for i, verdict in enumerate(place) if verdict is None]
             candidates += depth_candidates(objects, depth_frame, floor, pcfg, free)
+        positions: dict[int, np.ndarray | None] = {}
+        if memory is not None and frame.T_world_camera is not None:
+            memory.start_frame()
+            kept: list[PersonCandidate] = []
+            for c in candidates:
+                p = None
+                if c.source == "depth":
+                    p = candidate_position_world_m(c.members, objects)
+                    if memory.seen_clear(p, c.length_m):
+                        continue
+                positions[len(kept)] = p
+                kept.append(c)
+            candidates = kept
         if not candidates:
             return []
         # Depth not used (invalid or at a wrong scale): keypoints from the floor ray.
         seen = frame if depth_frame is not None else replace(frame, depth_m=None)
+        scores: dict[int, float] = {}
         try:
-            return find_people(seen, floor, candidates, self.pose, pcfg)
+            people = find_people(seen, floor, candidates, self.pose, pcfg, scores)
         except Exception as exc:  # a pose model failure must not stop the frame
             warnings.append(f"person stage failed ({type(exc).__name__}: {exc})")
             return []
+        if memory is not None and positions:
+            for k, score in scores.items():
+                if candidates[k].source == "depth" and score < pcfg.memory_max_score:
+                    memory.remember(positions[k], candidates[k].length_m, score)
+        return people
 
     def _executor(self) -> ThreadPoolExecutor:
         if self._pool is None:

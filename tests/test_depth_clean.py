@@ -12,19 +12,23 @@ from fallguard.depth.obstacles import _segmentation_box, _upsample_nearest
 from fallguard.depth.segment import _valid_fraction, labelled_components
 
 
-def _grow_ramp_reference(near, holes, gaps, heights, tol, limit):
+def _grow_ramp_reference(near, holes, gaps, heights, tol, limit, rise):
     """The ramp growth step by step on plain boolean arrays (see ``_grow_ramp``)."""
     h = np.where(holes, np.inf, -np.inf).astype(np.float32)
+    low = h.copy()
     open_near, open_gaps = near & ~holes, gaps & ~holes
     for _ in range(limit):
         top = ndimage.maximum_filter(h, size=3, mode="constant", cval=-np.inf)
+        top_low = ndimage.maximum_filter(low, size=3, mode="constant", cval=-np.inf)
         with np.errstate(invalid="ignore"):
-            new = open_near & (top >= heights - tol)
+            new = open_near & (top >= heights - tol) & (top_low >= heights - rise)
         cross = open_gaps & (top > -np.inf)
         if not (new.any() or cross.any()):
             break
         h[new] = heights[new]
+        low[new] = np.minimum(top_low, heights)[new]
         h[cross] = top[cross]
+        low[cross] = top_low[cross]
         open_near &= ~new
         open_gaps &= ~cross
     return near & ~open_near
@@ -53,7 +57,9 @@ def _ramp_case(seed: int, gap_frac: float, confined: bool = False):
     heights = heights.astype(np.float32)
     heights[rng.random((rows, cols)) < 0.05] = np.nan
     tol = np.full((rows, cols), rng.uniform(0.001, 0.01), dtype=np.float32)
-    return near, holes, gaps, heights, tol, int(rng.integers(1, 40))
+    # The bound above the lowest height on the way: off (inf) or 1-4x the step tolerance.
+    rise = tol * np.float32(rng.choice([np.inf, 1.0, 2.0, 4.0]))
+    return near, holes, gaps, heights, tol, int(rng.integers(1, 40)), rise
 
 
 @pytest.mark.parametrize("confined", [False, True])
@@ -62,9 +68,9 @@ def _ramp_case(seed: int, gap_frac: float, confined: bool = False):
 def test_grow_ramp_matches_the_stepwise_reference(
     seed: int, gap_frac: float, confined: bool
 ) -> None:
-    near, holes, gaps, heights, tol, limit = _ramp_case(seed, gap_frac, confined)
-    want = _grow_ramp_reference(near, holes, gaps, heights, tol, limit)
-    got = _grow_ramp(near, holes, gaps, heights, tol, limit)
+    near, holes, gaps, heights, tol, limit, rise = _ramp_case(seed, gap_frac, confined)
+    want = _grow_ramp_reference(near, holes, gaps, heights, tol, limit, rise)
+    got = _grow_ramp(near, holes, gaps, heights, tol, limit, rise)
     assert np.array_equal(got, want)
 
 
@@ -75,11 +81,29 @@ def test_grow_ramp_reaches_a_falling_floor_and_stops_at_a_rise() -> None:
     holes[:, 0] = True
     near = ~holes
     tol = np.full(heights.shape, 0.005, np.float32)
-    got = _grow_ramp(near, holes, np.zeros_like(holes), heights, tol, 20)
+    no_bound = np.full(heights.shape, np.inf, np.float32)
+    got = _grow_ramp(near, holes, np.zeros_like(holes), heights, tol, 20, no_bound)
     assert got[:, 1:6].all() and not got[:, 6:].any()
     # A step limit of 2 reaches two columns only.
-    got = _grow_ramp(near, holes, np.zeros_like(holes), heights, tol, 2)
+    got = _grow_ramp(near, holes, np.zeros_like(holes), heights, tol, 2, no_bound)
     assert got[:, 1:3].all() and not got[:, 3:].any()
+
+
+def test_grow_ramp_does_not_climb_a_smoothed_edge_onto_a_top() -> None:
+    # A ramp falls from the hole (column 0) to the floor at 1 cm; then an object's edge,
+    # smoothed by the stereo window, rises 0.4 cm per column onto its 5 cm top. Each step
+    # is within the 0.5 cm tolerance, so without the bound the growth climbs onto the top
+    # (and the whole patch is tested as one ramp); with it, it stops 1 cm above the floor.
+    edge = [0.014, 0.018, 0.022, 0.026, 0.03, 0.034, 0.038, 0.042, 0.046, 0.05]
+    heights = np.array([[0.0, 0.03, 0.02, 0.01, 0.01, *edge, 0.05, 0.05]] * 3, np.float32)
+    holes = np.zeros(heights.shape, dtype=bool)
+    holes[:, 0] = True
+    near = ~holes
+    tol = np.full(heights.shape, 0.005, np.float32)
+    unbounded = _grow_ramp(near, holes, np.zeros_like(holes), heights, tol, 30, tol * np.inf)
+    assert unbounded[:, 1:].all()
+    bounded = _grow_ramp(near, holes, np.zeros_like(holes), heights, tol, 30, 2 * tol)
+    assert bounded[:, 1:7].all() and not bounded[:, 7:].any()
 
 
 @pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.int32])
@@ -178,3 +202,34 @@ def test_segmentation_box_holds_the_large_clusters_with_the_margin(min_cells: in
         slice(max(0, cols[0] - pad), min(candidate.shape[1], cols[-1] + 1 + pad)),
     )
     assert box == want
+
+
+def _side_ramp_case(object_top: bool):
+    from fallguard.frame import CameraIntrinsics
+
+    rows, cols = 30, 60
+    depth = np.full((rows, cols), 2.0, np.float32)
+    heights = np.zeros((rows, cols), np.float32)
+    if object_top:
+        heights[10:20, -6:] = 0.05  # a thing cut by the image's right side: a flat top
+    else:
+        heights[:, -8:] = np.linspace(0.005, 0.04, 8, dtype=np.float32)  # the bend
+    valid = np.ones((rows, cols), dtype=bool)
+    candidate = heights > 0.004
+    k = CameraIntrinsics(100.0, 100.0, 30.0, 15.0, cols, rows)
+    cfg = DepthConfig(hole_band_m=0.5, noise_sigma0_m=0.001, noise_sigma2_per_m=0.0024)
+    normal = np.array([0.0, -1.0, 0.0])
+    return candidate, valid, depth, heights, k, normal, cfg
+
+
+def test_stereo_bend_at_the_image_side_is_found_without_a_band() -> None:
+    from fallguard.depth.clean import hole_ramp_cells
+
+    # No no-depth band in view (a frame cut inside it): the image side is the hole.
+    candidate, valid, depth, heights, k, normal, cfg = _side_ramp_case(object_top=False)
+    ramp = hole_ramp_cells(candidate, valid, depth, heights, k, normal, 0.5, cfg)
+    assert np.array_equal(ramp, candidate)
+    # A flat top at the side is a thing, not a bend: only its outer column goes.
+    candidate, valid, depth, heights, k, normal, cfg = _side_ramp_case(object_top=True)
+    ramp = hole_ramp_cells(candidate, valid, depth, heights, k, normal, 0.5, cfg)
+    assert ramp[:, -1].sum() == 10 and not ramp[:, :-1].any()

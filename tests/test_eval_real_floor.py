@@ -3,6 +3,7 @@ figures on the annotated frames of ../shared/data (skipped when absent)."""
 
 from __future__ import annotations
 
+import argparse
 import json
 from pathlib import Path
 
@@ -351,3 +352,42 @@ def test_cli_writes_the_same_figures(real_report: dict, shared_data: Path, tmp_p
     assert "laptop" in printed and printed.rstrip().splitlines()[-1].startswith("overall")
     assert written["total"]["total_ms_median"] > 0 and "ms/frame" in printed
     assert 0.0 <= written["total"]["label_accuracy"] <= 1.0
+
+
+def test_annotations_follow_a_resampled_frame() -> None:
+    from fallguard.eval.real_floor import AnnotatedObject, FrameAnnotation, resampled_annotation
+    from fallguard.io.resample import resampling
+
+    ann = FrameAnnotation(
+        "f",
+        (
+            AnnotatedObject("bottle", "thing", (664.0, 394.0, 712.0, 510.0)),
+            AnnotatedObject("edge thing", "thing", (0.0, 0.0, 100.0, 720.0)),  # cut off
+        ),
+        ((0.0, 0.0, 1280.0, 388.0),),
+    )
+    out = resampled_annotation(ann, resampling(1280, 720, 640, 480))
+    assert [(o.label, o.box_px) for o in out.objects] == [("bottle", (336, 262, 368, 340))]
+    assert out.ignore_px == ((0, 0, 640, 259),)
+
+
+def test_resample_option_reads_width_x_height(capsys) -> None:
+    from fallguard.eval.real_floor import image_size
+
+    assert image_size("848x480") == (848, 480)
+    for bad in ("848", "x480", "848x0", "axb"):
+        with pytest.raises(argparse.ArgumentTypeError, match="WIDTHxHEIGHT"):
+            image_size(bad)
+
+
+@pytest.mark.shared
+@pytest.mark.parametrize("size_px", [None, (848, 480), (640, 480), (640, 360), (424, 240)])
+def test_d415_frames_at_every_camera_mode(shared_data: Path, size_px) -> None:
+    # The same five frames as the D415 gives them in its other image modes (centre crop,
+    # scaled): every thing but the 5 cm disc cone is found, and nothing false, whatever
+    # the grid stride the resolution gets (2, 3 or 4 pixels).
+    report = evaluate([shared_data / "realsense_d415"], resample_px=size_px)
+    t = report["total"]
+    assert (t["found"], t["targets"], t["false_alarms"]) == (8, 9, 0)
+    missed = [m for f in report["sets"][0]["frames"] for m in f["missed"]]
+    assert missed == ["flat disc cone (~5 cm tall)"]

@@ -1,7 +1,7 @@
 """Depth path timing on 640x480 frames (real mOSD and pcl_floor, simulated) against the
 Open3D baseline (segment_plane + cluster_dbscan) in the same run, and on 1280x720 frames
 (real RealSense D415, its own row: the grid stride follows the resolution), with the same
-frames resampled to 848x480 and 640x400 (the D4xx and OAK-D sizes; see ``_resampled``).
+frames resampled to 848x480 and 640x400 (the D4xx and OAK-D sizes; ``fallguard.io.resample``).
 Each resolution row also gives the CPU time per pixel.
 
     fallguard bench depth [--data ../shared/data] [--frames 10] [--no-open3d]
@@ -90,30 +90,6 @@ def _frames_720p(data: Path) -> list[Frame]:
     ]
 
 
-def _resampled(frame: Frame, width_px: int, height_px: int) -> Frame:
-    """``frame`` centre-cropped to the aspect of ``width_px x height_px`` and resized to it
-    by nearest neighbour (depth values are kept, never blended across edges), with its
-    intrinsics cropped and scaled: a frame of that size from the same camera and scene."""
-    import cv2
-
-    from fallguard.frame import CameraIntrinsics, Frame
-
-    assert frame.depth_m is not None
-    h, w = frame.depth_m.shape
-    crop_w = min(w, round(h * width_px / height_px))
-    crop_h = min(h, round(crop_w * height_px / width_px))
-    x0, y0 = (w - crop_w) // 2, (h - crop_h) // 2
-    box = (slice(y0, y0 + crop_h), slice(x0, x0 + crop_w))
-    size = (width_px, height_px)
-    depth = cv2.resize(frame.depth_m[box], size, interpolation=cv2.INTER_NEAREST)
-    color = cv2.resize(frame.color[box], size, interpolation=cv2.INTER_NEAREST)
-    k, f = frame.intrinsics, width_px / crop_w
-    K = CameraIntrinsics(
-        k.fx_px * f, k.fy_px * f, (k.cx_px - x0) * f, (k.cy_px - y0) * f, width_px, height_px
-    )
-    return Frame(color=color, depth_m=depth, intrinsics=K, frame_id=f"{frame.frame_id}_{width_px}")
-
-
 def _resolution_rows(
     hd: Sequence[Frame], repeats: int, warmup: int
 ) -> tuple[list[Any], dict[str, Any]]:
@@ -121,6 +97,7 @@ def _resolution_rows(
     the D4xx preset), and their CPU microseconds per kilopixel."""
     from fallguard.depth.config import DepthConfig
     from fallguard.depth.obstacles import detect_obstacles
+    from fallguard.io.resample import resample_frame
 
     d4xx = DepthConfig(sensor="realsense_d4xx")
     sets: list[tuple[str, list[Frame], float | None]] = [
@@ -128,7 +105,7 @@ def _resolution_rows(
     ]
     for w, h in RESAMPLED_SIZES:
         label = f"{w}x{h} D415 resampled ({len(hd)} frames)"
-        sets.append((label, [_resampled(f, w, h) for f in hd], None))
+        sets.append((label, [resample_frame(f, w, h) for f in hd], None))
     rows, extra = [], {}
     for label, fs, target in sets:
         cpu: list[float] = []

@@ -26,6 +26,9 @@ from fallguard.depth.config import DepthConfig
 from fallguard.depth.segment import labelled_components
 from fallguard.frame import CameraIntrinsics
 
+#: Noise sigmas a ramp cell may stand above the reached neighbour it grows from.
+_RAMP_STEP_K_SIGMA = 2.0
+
 
 def speckles(valid: np.ndarray, config: DepthConfig) -> np.ndarray:
     """Islands of valid depth (8-connected) smaller than ``speckle_max_frac`` of the
@@ -96,10 +99,14 @@ def _grow_ramp(
     heights_m: np.ndarray,
     tol_m: np.ndarray,
     limit: int,
+    rise_m: np.ndarray,
 ) -> np.ndarray:
     """Cells of ``near`` reached from ``holes`` through 8-neighbours whose height is not
-    lower than theirs by more than ``tol_m``: the surface falls (or stays) moving away
-    from the hole. Small invalid ``gaps`` are crossed, carrying the height before them.
+    lower than theirs by more than ``tol_m``, nor than the lowest height on the way from
+    the hole by more than ``rise_m``: the surface falls (or stays) moving away from the
+    hole. The second bound keeps the growth from climbing tol after tol up an object's
+    smoothed edge onto its top (a brick stack seen at 2.5 m by stereo at 848x480).
+    Small invalid ``gaps`` are crossed, carrying the heights before them.
     At most ``limit`` steps; all (h, w) arrays, heights float32. Beyond the grid there is
     no height (OpenCV's default border for a dilation is the lowest finite float, which
     a gap on the border would cross, and be used up without a height to carry)."""
@@ -112,10 +119,13 @@ def _grow_ramp(
         return out
     holes, near, gaps = holes[box], near[box], gaps[box]
     floor_m = np.asarray(heights_m - tol_m, dtype=np.float32)[box]
+    lowest_m = np.asarray(heights_m - rise_m, dtype=np.float32)[box]
     heights_m = np.ascontiguousarray(heights_m[box], dtype=np.float32)
     kernel = np.ones((3, 3), np.uint8)
-    # Holes have no height: anything next to them may start a ramp.
+    # Holes have no height: anything next to them may start a ramp. ``h`` holds the
+    # reached cells' heights, ``low`` the lowest height on their way from the hole.
     h = np.where(holes, np.float32(np.inf), np.float32(-np.inf)).astype(np.float32)
+    low = h.copy()
     # The cells not reached yet, as OpenCV's 0 / 255 masks updated in place (no fancy
     # indexing in the steps).
     not_holes = np.ascontiguousarray(~holes).view(np.uint8)
@@ -125,12 +135,18 @@ def _grow_ramp(
     open_gaps *= np.uint8(255)
     any_gaps = cv2.countNonZero(open_gaps) > 0  # stereo frames rarely have small gaps
     top = np.empty_like(h)
+    top_low = np.empty_like(h)
+    carried = np.empty_like(h)
     new = np.empty_like(open_near)
+    new_low = np.empty_like(open_near)
     cross = np.empty_like(open_gaps)
     no_height = np.full_like(h, -np.inf) if any_gaps else h
     for _ in range(limit):
         cv2.dilate(h, kernel, dst=top, borderType=cv2.BORDER_CONSTANT, borderValue=-np.inf)
+        cv2.dilate(low, kernel, dst=top_low, borderType=cv2.BORDER_CONSTANT, borderValue=-np.inf)
         cv2.compare(top, floor_m, cv2.CMP_GE, dst=new)
+        cv2.compare(top_low, lowest_m, cv2.CMP_GE, dst=new_low)
+        cv2.bitwise_and(new, new_low, dst=new)
         cv2.bitwise_and(new, open_near, dst=new)
         any_new, any_cross = cv2.countNonZero(new) > 0, False
         if any_gaps:
@@ -142,9 +158,12 @@ def _grow_ramp(
         if any_new:
             cv2.bitwise_xor(open_near, new, dst=open_near)  # new lies in open_near
             cv2.copyTo(heights_m, new, h)
+            cv2.min(top_low, heights_m, dst=carried)
+            cv2.copyTo(carried, new, low)
         if any_cross:
             cv2.bitwise_xor(open_gaps, cross, dst=open_gaps)
             cv2.copyTo(top, cross, h)
+            cv2.copyTo(top_low, cross, low)
     out[box] &= open_near == 0
     return out
 
@@ -175,7 +194,8 @@ def hole_ramp_cells(
 
     The ramp falls away from the hole by more than ``hole_ramp_k_sigma`` noise sigmas
     (height against the distance from the hole); an object's flat top does not. It is
-    looked for within ``hole_band_m`` of every large hole and within
+    looked for within ``hole_band_m`` of every large hole (the image's left and right
+    columns count as one) and within
     ``border_hole_band_m`` of the large holes that touch the image border (the
     registration or field-of-view band); off (nothing found) when both are 0.
 
@@ -202,6 +222,15 @@ def hole_ramp_cells(
     # Every large hole's band; the border holes' band where it is the wider.
     if config.hole_band_m > 0.0:
         holes = large_holes(valid, config)
+        # The matching window runs off the image at its left and right sides as it runs
+        # into a no-depth band, and the depth bends the same way there: the outer columns
+        # count as the hole (a frame cut inside the band, a mode or camera without one).
+        # Their own cells are no candidates.
+        sides = np.zeros(valid.shape, dtype=bool)
+        sides[:, [0, -1]] = valid[:, [0, -1]]
+        holes |= sides
+        out |= candidate & sides
+        candidate = candidate & ~sides
         if holes.any():
             with np.errstate(invalid="ignore", divide="ignore"):
                 band_px = np.float32(config.hole_band_m * intrinsics.fx_px) / depth_m
@@ -258,7 +287,9 @@ def _ramp_cells(
     # Small gaps in the depth are crossed beside a stereo hole; the registration band's
     # bend starts at the band itself, and a thing a gap away from the band is apart from it.
     gaps = ~valid & ~holes & (dist <= band_px) & (not whole_patches)
-    near = _grow_ramp(near, holes, gaps, heights_m, np.float32(2.0) * sigma_h, limit)
+    tol_m = np.float32(_RAMP_STEP_K_SIGMA) * sigma_h
+    rise_m = np.float32(config.hole_ramp_max_rise_k_sigma) * sigma_h
+    near = _grow_ramp(near, holes, gaps, heights_m, tol_m, limit, rise_m)
     if not near.any():
         return out
     n, labels = cv2.connectedComponents(near.view(np.uint8), connectivity=8)

@@ -179,6 +179,10 @@ class DepthConfig:
         A candidate patch next to a hole is that artefact when its height falls with the
         distance from the hole by more than this many noise sigmas: the real surface
         does not rise towards the place where depth stops.
+    hole_ramp_max_rise_k_sigma : float
+        The ramp is followed from the hole over cells that stand at most this many noise
+        sigmas above the lowest cell on the way: it falls away from the hole, so the
+        search does not climb an object's smoothed edge onto its top.
 
     Region growing
     ~~~~~~~~~~~~~~
@@ -328,6 +332,7 @@ class DepthConfig:
     border_band_frac: float = 0.1
     border_band_invalid_frac: float = 0.95
     hole_ramp_k_sigma: float = 3.0
+    hole_ramp_max_rise_k_sigma: float = 4.0
 
     grid_stride_px: int | None = None
     grid_width_px: int = 320

@@ -41,7 +41,7 @@ import math
 import os
 import statistics
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -50,6 +50,7 @@ import numpy as np
 from fallguard.boxes import Box, box_areas, box_overlaps
 from fallguard.errors import InputError
 from fallguard.frame import CameraIntrinsics
+from fallguard.io.resample import Resampling, resample_frame, resampling
 from fallguard.vocab.categories import OTHER
 from fallguard.vocab.hazard import Hazard, Severity
 from fallguard.vocab.ontology import category_of
@@ -512,16 +513,31 @@ def _floor_summary(floor: Any) -> dict[str, Any]:
     }
 
 
+def resampled_annotation(annotation: FrameAnnotation, r: Resampling) -> FrameAnnotation:
+    """``annotation`` with its boxes in the image that ``r`` makes; objects left wholly
+    outside the crop are dropped, partly cut ones keep the part in view."""
+    objects = []
+    for o in annotation.objects:
+        box = r.box(o.box_px)
+        if box is not None:
+            objects.append(replace(o, box_px=box))
+    ignore = tuple(b for b in (r.box(b) for b in annotation.ignore_px) if b is not None)
+    return replace(annotation, objects=tuple(objects), ignore_px=ignore)
+
+
 def evaluate_set(
     annotations: AnnotationSet,
     pipeline: Any,
     depth_scale_m: float | None = None,
     rule: ScoringRule | None = None,
+    resample_px: tuple[int, int] | None = None,
 ) -> list[FrameScore]:
     """Run ``pipeline`` (a :class:`fallguard.pipeline.Pipeline`) on every annotated frame
     of one folder and score it.
 
     ``depth_scale_m`` overrides the annotation's and the folder's depth scale.
+    ``resample_px`` (width, height): every frame is first made the frame of that image
+    mode of the same camera (`fallguard.io.resample`), and its annotation with it.
 
     Raises
     ------
@@ -549,7 +565,12 @@ def evaluate_set(
         )
     scores = []
     for frame_id, annotation in annotations.frames.items():
-        result = pipeline.process(frames[frame_id])
+        frame = frames[frame_id]
+        if resample_px is not None:
+            h, w = frame.color.shape[:2]
+            annotation = resampled_annotation(annotation, resampling(w, h, *resample_px))
+            frame = resample_frame(frame, *resample_px)
+        result = pipeline.process(frame)
         score = score_frame(result.hazards, annotation, rule)
         score.floor = _floor_summary(result.floor)
         score.warnings = list(result.warnings)
@@ -564,6 +585,7 @@ def evaluate(
     config: Any = None,
     depth_scale_m: float | None = None,
     rule: ScoringRule | None = None,
+    resample_px: tuple[int, int] | None = None,
 ) -> dict[str, Any]:
     """Score the pipeline on annotated folders; JSON-ready per-frame scores and totals.
 
@@ -572,6 +594,8 @@ def evaluate(
     folders : annotated folders (each with ``annotations.json``).
     config : PipelineConfig or None (defaults).
     depth_scale_m : override of every set's depth scale (metres per unit).
+    resample_px : (width, height) image mode every frame is resampled to (see
+        `evaluate_set`); None: as recorded.
 
     Returns
     -------
@@ -585,7 +609,7 @@ def evaluate(
     pipeline = Pipeline(config)
     out_sets, every = [], []
     for ann in sets:
-        scores = evaluate_set(ann, pipeline, depth_scale_m, rule)
+        scores = evaluate_set(ann, pipeline, depth_scale_m, rule, resample_px)
         every.extend(scores)
         out_sets.append(
             {
@@ -595,7 +619,10 @@ def evaluate(
                 "frames": [asdict(s) for s in scores],
             }
         )
-    return {"rule": asdict(rule), "sets": out_sets, "total": summarize(every)}
+    out: dict[str, Any] = {"rule": asdict(rule), "sets": out_sets, "total": summarize(every)}
+    if resample_px is not None:
+        out["resampled_to_px"] = list(resample_px)
+    return out
 
 
 # --- report and command -------------------------------------------------------------------
@@ -669,7 +696,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--depth-scale", type=float, help="metres per depth unit for every set (overrides theirs)"
     )
+    parser.add_argument(
+        "--resample",
+        type=image_size,
+        metavar="WxH",
+        help="score every frame resampled to this image mode of its camera (e.g. 848x480)",
+    )
     parser.add_argument("--json", type=Path, metavar="OUT", help="also write the figures here")
+
+
+def image_size(text: str) -> tuple[int, int]:
+    """``"848x480"`` as (848, 480); argparse's error for anything else."""
+    w, sep, h = text.lower().partition("x")
+    if not sep or not w.isdigit() or not h.isdigit() or int(w) < 1 or int(h) < 1:
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT such as 848x480, got {text!r}")
+    return int(w), int(h)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -680,7 +721,7 @@ def run(args: argparse.Namespace) -> int:
         if not folder.exists():
             raise InputError(folder, "no such folder")
     config = PipelineConfig.from_file(args.config) if args.config else PipelineConfig()
-    report = evaluate(folders, config, args.depth_scale)
+    report = evaluate(folders, config, args.depth_scale, resample_px=args.resample)
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(report, indent=1, default=float) + "\n")

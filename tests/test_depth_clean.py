@@ -12,23 +12,19 @@ from fallguard.depth.obstacles import _segmentation_box, _upsample_nearest
 from fallguard.depth.segment import _valid_fraction, labelled_components
 
 
-def _grow_ramp_reference(near, holes, gaps, heights, tol, limit, rise):
+def _grow_ramp_reference(near, holes, gaps, heights, rise, limit):
     """The ramp growth step by step on plain boolean arrays (see ``_grow_ramp``)."""
-    h = np.where(holes, np.inf, -np.inf).astype(np.float32)
-    low = h.copy()
+    low = np.where(holes, np.inf, -np.inf).astype(np.float32)
     open_near, open_gaps = near & ~holes, gaps & ~holes
     for _ in range(limit):
-        top = ndimage.maximum_filter(h, size=3, mode="constant", cval=-np.inf)
-        top_low = ndimage.maximum_filter(low, size=3, mode="constant", cval=-np.inf)
+        top = ndimage.maximum_filter(low, size=3, mode="constant", cval=-np.inf)
         with np.errstate(invalid="ignore"):
-            new = open_near & (top >= heights - tol) & (top_low >= heights - rise)
+            new = open_near & (top >= heights - rise)
         cross = open_gaps & (top > -np.inf)
         if not (new.any() or cross.any()):
             break
-        h[new] = heights[new]
-        low[new] = np.minimum(top_low, heights)[new]
-        h[cross] = top[cross]
-        low[cross] = top_low[cross]
+        low[new] = np.minimum(top, heights)[new]
+        low[cross] = top[cross]
         open_near &= ~new
         open_gaps &= ~cross
     return near & ~open_near
@@ -56,10 +52,8 @@ def _ramp_case(seed: int, gap_frac: float, confined: bool = False):
     heights = rng.uniform(0.0, 0.03, (rows, cols)) - slope * np.arange(cols)[None, :]
     heights = heights.astype(np.float32)
     heights[rng.random((rows, cols)) < 0.05] = np.nan
-    tol = np.full((rows, cols), rng.uniform(0.001, 0.01), dtype=np.float32)
-    # The bound above the lowest height on the way: off (inf) or 1-4x the step tolerance.
-    rise = tol * np.float32(rng.choice([np.inf, 1.0, 2.0, 4.0]))
-    return near, holes, gaps, heights, tol, int(rng.integers(1, 40)), rise
+    rise = np.full((rows, cols), rng.uniform(0.001, 0.04), dtype=np.float32)
+    return near, holes, gaps, heights, rise, int(rng.integers(1, 40))
 
 
 @pytest.mark.parametrize("confined", [False, True])
@@ -68,42 +62,40 @@ def _ramp_case(seed: int, gap_frac: float, confined: bool = False):
 def test_grow_ramp_matches_the_stepwise_reference(
     seed: int, gap_frac: float, confined: bool
 ) -> None:
-    near, holes, gaps, heights, tol, limit, rise = _ramp_case(seed, gap_frac, confined)
-    want = _grow_ramp_reference(near, holes, gaps, heights, tol, limit, rise)
-    got = _grow_ramp(near, holes, gaps, heights, tol, limit, rise)
+    near, holes, gaps, heights, rise, limit = _ramp_case(seed, gap_frac, confined)
+    want = _grow_ramp_reference(near, holes, gaps, heights, rise, limit)
+    got = _grow_ramp(near, holes, gaps, heights, rise, limit)
     assert np.array_equal(got, want)
+
+
+def _grow_row(row_heights_m: list[float], rise_m: float, limit: int) -> np.ndarray:
+    """`_grow_ramp` on three equal rows of heights beside a hole in column 0."""
+    heights = np.array([row_heights_m] * 3, np.float32)
+    holes = np.zeros(heights.shape, dtype=bool)
+    holes[:, 0] = True
+    rise = np.full(heights.shape, rise_m, np.float32)
+    return _grow_ramp(~holes, holes, np.zeros_like(holes), heights, rise, limit)
 
 
 def test_grow_ramp_reaches_a_falling_floor_and_stops_at_a_rise() -> None:
     # Hole in column 0; heights fall by 1 cm per column up to column 5, then rise by 5 cm.
-    heights = np.array([[0.0, 0.05, 0.04, 0.03, 0.02, 0.01, 0.06, 0.05]] * 3, np.float32)
-    holes = np.zeros(heights.shape, dtype=bool)
-    holes[:, 0] = True
-    near = ~holes
-    tol = np.full(heights.shape, 0.005, np.float32)
-    no_bound = np.full(heights.shape, np.inf, np.float32)
-    got = _grow_ramp(near, holes, np.zeros_like(holes), heights, tol, 20, no_bound)
+    row = [0.0, 0.05, 0.04, 0.03, 0.02, 0.01, 0.06, 0.05]
+    got = _grow_row(row, 0.005, 20)
     assert got[:, 1:6].all() and not got[:, 6:].any()
     # A step limit of 2 reaches two columns only.
-    got = _grow_ramp(near, holes, np.zeros_like(holes), heights, tol, 2, no_bound)
+    got = _grow_row(row, 0.005, 2)
     assert got[:, 1:3].all() and not got[:, 3:].any()
 
 
 def test_grow_ramp_does_not_climb_a_smoothed_edge_onto_a_top() -> None:
     # A ramp falls from the hole (column 0) to the floor at 1 cm; then an object's edge,
-    # smoothed by the stereo window, rises 0.4 cm per column onto its 5 cm top. Each step
-    # is within the 0.5 cm tolerance, so without the bound the growth climbs onto the top
-    # (and the whole patch is tested as one ramp); with it, it stops 1 cm above the floor.
+    # smoothed by the stereo window, rises 0.4 cm per column onto its 5 cm top. A bound on
+    # each step alone (0.5 cm) would let the growth climb onto the top and test the whole
+    # patch as one ramp; the bound above the lowest height on the way (1 cm) stops it at
+    # 2 cm.
     edge = [0.014, 0.018, 0.022, 0.026, 0.03, 0.034, 0.038, 0.042, 0.046, 0.05]
-    heights = np.array([[0.0, 0.03, 0.02, 0.01, 0.01, *edge, 0.05, 0.05]] * 3, np.float32)
-    holes = np.zeros(heights.shape, dtype=bool)
-    holes[:, 0] = True
-    near = ~holes
-    tol = np.full(heights.shape, 0.005, np.float32)
-    unbounded = _grow_ramp(near, holes, np.zeros_like(holes), heights, tol, 30, tol * np.inf)
-    assert unbounded[:, 1:].all()
-    bounded = _grow_ramp(near, holes, np.zeros_like(holes), heights, tol, 30, 2 * tol)
-    assert bounded[:, 1:7].all() and not bounded[:, 7:].any()
+    got = _grow_row([0.0, 0.03, 0.02, 0.01, 0.01, *edge, 0.05, 0.05], 0.01, 30)
+    assert got[:, 1:7].all() and not got[:, 7:].any()
 
 
 @pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.int32])

@@ -26,9 +26,6 @@ from fallguard.depth.config import DepthConfig
 from fallguard.depth.segment import labelled_components
 from fallguard.frame import CameraIntrinsics
 
-#: Noise sigmas a ramp cell may stand above the reached neighbour it grows from.
-_RAMP_STEP_K_SIGMA = 2.0
-
 
 def speckles(valid: np.ndarray, config: DepthConfig) -> np.ndarray:
     """Islands of valid depth (8-connected) smaller than ``speckle_max_frac`` of the
@@ -97,16 +94,15 @@ def _grow_ramp(
     holes: np.ndarray,
     gaps: np.ndarray,
     heights_m: np.ndarray,
-    tol_m: np.ndarray,
-    limit: int,
     rise_m: np.ndarray,
+    limit: int,
 ) -> np.ndarray:
-    """Cells of ``near`` reached from ``holes`` through 8-neighbours whose height is not
-    lower than theirs by more than ``tol_m``, nor than the lowest height on the way from
-    the hole by more than ``rise_m``: the surface falls (or stays) moving away from the
-    hole. The second bound keeps the growth from climbing tol after tol up an object's
-    smoothed edge onto its top (a brick stack seen at 2.5 m by stereo at 848x480).
-    Small invalid ``gaps`` are crossed, carrying the heights before them.
+    """Cells of ``near`` reached from ``holes`` through 8-neighbours, never more than
+    ``rise_m`` above the lowest height on the way from the hole: the surface falls (or
+    stays, within the noise) moving away from the hole. Bounding the rise by the lowest
+    height on the way, not by the last step, keeps the growth from climbing step by step
+    up an object's smoothed edge onto its top (a brick stack seen at 2.5 m by stereo at
+    848x480). Small invalid ``gaps`` are crossed, carrying the lowest height before them.
     At most ``limit`` steps; all (h, w) arrays, heights float32. Beyond the grid there is
     no height (OpenCV's default border for a dilation is the lowest finite float, which
     a gap on the border would cross, and be used up without a height to carry)."""
@@ -118,14 +114,12 @@ def _grow_ramp(
     if box is None:
         return out
     holes, near, gaps = holes[box], near[box], gaps[box]
-    floor_m = np.asarray(heights_m - tol_m, dtype=np.float32)[box]
     lowest_m = np.asarray(heights_m - rise_m, dtype=np.float32)[box]
     heights_m = np.ascontiguousarray(heights_m[box], dtype=np.float32)
     kernel = np.ones((3, 3), np.uint8)
-    # Holes have no height: anything next to them may start a ramp. ``h`` holds the
-    # reached cells' heights, ``low`` the lowest height on their way from the hole.
-    h = np.where(holes, np.float32(np.inf), np.float32(-np.inf)).astype(np.float32)
-    low = h.copy()
+    # ``low``: the lowest height on the way from the hole of each reached cell, -inf where
+    # not reached. Holes have no height: anything next to them may start a ramp.
+    low = np.where(holes, np.float32(np.inf), np.float32(-np.inf)).astype(np.float32)
     # The cells not reached yet, as OpenCV's 0 / 255 masks updated in place (no fancy
     # indexing in the steps).
     not_holes = np.ascontiguousarray(~holes).view(np.uint8)
@@ -134,19 +128,14 @@ def _grow_ramp(
     open_gaps = cv2.bitwise_and(np.ascontiguousarray(gaps).view(np.uint8), not_holes)
     open_gaps *= np.uint8(255)
     any_gaps = cv2.countNonZero(open_gaps) > 0  # stereo frames rarely have small gaps
-    top = np.empty_like(h)
-    top_low = np.empty_like(h)
-    carried = np.empty_like(h)
+    top = np.empty_like(low)
+    carried = np.empty_like(low)
     new = np.empty_like(open_near)
-    new_low = np.empty_like(open_near)
     cross = np.empty_like(open_gaps)
-    no_height = np.full_like(h, -np.inf) if any_gaps else h
+    no_height = np.full_like(low, -np.inf) if any_gaps else low
     for _ in range(limit):
-        cv2.dilate(h, kernel, dst=top, borderType=cv2.BORDER_CONSTANT, borderValue=-np.inf)
-        cv2.dilate(low, kernel, dst=top_low, borderType=cv2.BORDER_CONSTANT, borderValue=-np.inf)
-        cv2.compare(top, floor_m, cv2.CMP_GE, dst=new)
-        cv2.compare(top_low, lowest_m, cv2.CMP_GE, dst=new_low)
-        cv2.bitwise_and(new, new_low, dst=new)
+        cv2.dilate(low, kernel, dst=top, borderType=cv2.BORDER_CONSTANT, borderValue=-np.inf)
+        cv2.compare(top, lowest_m, cv2.CMP_GE, dst=new)
         cv2.bitwise_and(new, open_near, dst=new)
         any_new, any_cross = cv2.countNonZero(new) > 0, False
         if any_gaps:
@@ -157,13 +146,11 @@ def _grow_ramp(
             break
         if any_new:
             cv2.bitwise_xor(open_near, new, dst=open_near)  # new lies in open_near
-            cv2.copyTo(heights_m, new, h)
-            cv2.min(top_low, heights_m, dst=carried)
+            cv2.min(top, heights_m, dst=carried)
             cv2.copyTo(carried, new, low)
         if any_cross:
             cv2.bitwise_xor(open_gaps, cross, dst=open_gaps)
-            cv2.copyTo(top, cross, h)
-            cv2.copyTo(top_low, cross, low)
+            cv2.copyTo(top, cross, low)
     out[box] &= open_near == 0
     return out
 
@@ -287,9 +274,8 @@ def _ramp_cells(
     # Small gaps in the depth are crossed beside a stereo hole; the registration band's
     # bend starts at the band itself, and a thing a gap away from the band is apart from it.
     gaps = ~valid & ~holes & (dist <= band_px) & (not whole_patches)
-    tol_m = np.float32(_RAMP_STEP_K_SIGMA) * sigma_h
     rise_m = np.float32(config.hole_ramp_max_rise_k_sigma) * sigma_h
-    near = _grow_ramp(near, holes, gaps, heights_m, tol_m, limit, rise_m)
+    near = _grow_ramp(near, holes, gaps, heights_m, rise_m, limit)
     if not near.any():
         return out
     n, labels = cv2.connectedComponents(near.view(np.uint8), connectivity=8)

@@ -182,7 +182,8 @@ class DepthConfig:
     hole_ramp_max_rise_k_sigma : float
         The ramp is followed from the hole over cells that stand at most this many noise
         sigmas above the lowest cell on the way: it falls away from the hole, so the
-        search does not climb an object's smoothed edge onto its top.
+        search does not climb an object's smoothed edge onto its top. 3 and 4 gave the
+        same D415 figures in 10 image modes (README).
 
     Region growing
     ~~~~~~~~~~~~~~

@@ -49,7 +49,10 @@ def test_bench_models_reports(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     assert rep == json.loads(out.read_text())
     rows = {r["what"]: r for r in rep["results"]}
     assert rep["benchmark"] == "models" and rep["machine"]["cores"] >= 1
-    frame = rows["nanodet detect, 640x480 frame (pre+fwd+decode)"]
+    from fallguard.models.paths import resolve_precision
+
+    precision = resolve_precision("auto")
+    frame = rows[f"nanodet detect ({precision}), 640x480 frame (pre+fwd+decode)"]
     assert frame["n"] == 1 and frame["min_ms"] <= frame["median_ms"] <= frame["max_ms"]
     assert frame["target_ms"] == 25.0 and isinstance(frame["meets_target"], bool)
     assert any("skipped" in r for r in rep["results"])

@@ -109,3 +109,38 @@ def test_a_bfloat16_detector_beside_the_depth_path_gets_one_core(monkeypatch) ->
     assert PipelineConfig(detector_precision="float32", threads=3).detector_threads_used() == 3
     monkeypatch.setattr(_openvino, "native_bfloat16", lambda: False)
     assert PipelineConfig().detector_threads_used() == 2
+
+
+@needs_bf16
+def test_mixed_classifier_reruns_exactly_the_near_ties_in_float32() -> None:
+    from fallguard.models.classifier import Classifier
+    from fallguard.models.sample_images import chelsea_frame, coffee_frame
+
+    crops = [chelsea_frame().rgb[130:350, 160:480], coffee_frame().rgb[100:380, 150:490]]
+    crops.append(np.full((64, 64, 3), 127, np.uint8))  # nothing in it: a near-tie
+    p32 = Classifier(precision="float32").probabilities(crops)
+    p16 = Classifier(precision="bfloat16").probabilities(crops)
+    # Margin 1 re-runs every crop, 0 none: float32's and bfloat16's own numbers.
+    np.testing.assert_array_equal(
+        Classifier(precision="mixed", rerun_margin=1.0).probabilities(crops), p32
+    )
+    np.testing.assert_array_equal(
+        Classifier(precision="mixed", rerun_margin=0.0).probabilities(crops), p16
+    )
+    top2 = np.sort(p16, axis=1)[:, -2:]
+    unsure = top2[:, 1] - top2[:, 0] < 0.02
+    got = Classifier(precision="mixed").probabilities(crops)
+    assert unsure.any() and not unsure.all()
+    np.testing.assert_array_equal(got[unsure], p32[unsure])
+    np.testing.assert_array_equal(got[~unsure], p16[~unsure])
+
+
+def test_auto_is_mixed_for_the_classifier_and_refused_for_nanodet(monkeypatch) -> None:
+    from fallguard.models.detector import load_detector
+
+    monkeypatch.setattr(_openvino, "native_bfloat16", lambda: True)
+    assert resolve_precision("auto", reduced="mixed") == "mixed"
+    monkeypatch.setattr(_openvino, "native_bfloat16", lambda: False)
+    assert resolve_precision("auto", reduced="mixed") == "float32"
+    with pytest.raises(InputError, match="mixed is the classifier's"):
+        load_detector("nanodet", precision="mixed")

@@ -53,7 +53,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     assert isinstance(det, NanoDetDetector)  # its session and input are timed below
     results.append(
         measurement(
-            "nanodet detect, 640x480 frame (pre+fwd+decode)",
+            f"nanodet detect ({det.precision}), 640x480 frame (pre+fwd+decode)",
             time_ms(lambda: det.detect(frame), repeats, warmup),
             NANODET_TARGET_MS,
         )
@@ -61,7 +61,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     blob, _ = preprocess_nanodet(frame, det.input_hw, det.letterbox_input)
     results.append(
         measurement(
-            "nanodet forward only (416x416)",
+            f"nanodet forward only ({det.precision}, 416x416)",
             time_ms(lambda: det.session.run(None, {det.input_name: blob}), repeats, warmup),
         )
     )
@@ -69,7 +69,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     clf = Classifier(intra_op_threads=threads)
     results.append(
         measurement(
-            "efficientnet-lite0 classify, 1 crop",
+            f"efficientnet-lite0 classify ({clf.precision}), 1 crop",
             time_ms(lambda: clf.classify(crop), repeats, warmup),
             CLASSIFIER_TARGET_MS,
         )
@@ -77,7 +77,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     batch = [crop] * BATCH
     results.append(
         measurement(
-            f"efficientnet-lite0 classify_batch of {BATCH}, per crop",
+            f"efficientnet-lite0 classify_batch ({clf.precision}) of {BATCH}, per crop",
             time_ms(lambda: clf.classify_batch(batch), repeats, warmup),
             CLASSIFIER_TARGET_MS,
             per=BATCH,

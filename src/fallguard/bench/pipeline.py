@@ -100,12 +100,18 @@ def _frames(n_random: int) -> list[tuple[str, Any, Any]]:
 
 
 #: How the bench rows name the precisions.
-PRECISION_NAMES = {"float32": "float32", "int8": "INT8", "bfloat16": "bfloat16"}
+PRECISION_NAMES = {
+    "float32": "float32",
+    "int8": "INT8",
+    "bfloat16": "bfloat16",
+    "mixed": "mixed-precision",
+}
 
 
-def _runnable_precisions(filename: str) -> list[str]:
+def _runnable_precisions(filename: str, classifier: bool = False) -> list[str]:
     """The precisions of bundled model `filename` that run here: float32; int8 when its
-    file is bundled; bfloat16 on a CPU with native bfloat16."""
+    file is bundled; bfloat16 (and mixed, for the `classifier`) on a CPU with native
+    bfloat16."""
     from fallguard.models._openvino import native_bfloat16
     from fallguard.models.paths import models_dir, precision_file
 
@@ -113,7 +119,7 @@ def _runnable_precisions(filename: str) -> list[str]:
     if (models_dir() / precision_file(filename, "int8")).is_file():
         out.append("int8")
     if native_bfloat16():
-        out.append("bfloat16")
+        out += ["bfloat16", "mixed"] if classifier else ["bfloat16"]
     return out
 
 
@@ -149,8 +155,10 @@ def _settings(threads: int) -> list[tuple[str, Any]]:
         ("detector_precision", "nanodet.onnx", "detector"),
         ("classifier_precision", "efficientnet_lite0.onnx", "classifier"),
     ):
-        default = resolve_precision(getattr(base, field))
-        for other in _runnable_precisions(filename):
+        classifier = what == "classifier"
+        reduced = "mixed" if classifier else "bfloat16"
+        default = resolve_precision(getattr(base, field), reduced)
+        for other in _runnable_precisions(filename, classifier):
             if other != default:
                 overrides: dict[str, Any] = {field: other}
                 out.append((f"{PRECISION_NAMES[other]} {what}", replace(base, **overrides)))

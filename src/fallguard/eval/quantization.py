@@ -1,10 +1,11 @@
 """Agreement of the reduced-precision models with their float32 originals.
 
-    fallguard eval quantization [--precision int8|bfloat16 ...] [--json OUT]
+    fallguard eval quantization [--precision int8|bfloat16|mixed ...] [--json OUT]
 
 The reduced precisions are the INT8 files (``models/*.int8.onnx``, built by
-``tools/quantize_models.py``) and bfloat16 inference of the float32 files on OpenVINO
-(CPUs with native bfloat16). Each is kept as a default only when it agrees with float32 on
+``tools/quantize_models.py``), bfloat16 inference of the float32 files on OpenVINO
+(CPUs with native bfloat16), and the classifier's mixed precision (bfloat16, the unsure
+crops again in float32). Each is kept as a default only when it agrees with float32 on
 a fixed image set that the INT8 calibration did not see:
 
 - detector: F1 of the INT8 boxes against the float32 boxes (same class, IoU >= 0.5, one
@@ -32,7 +33,7 @@ from fallguard.errors import InputError
 
 DESCRIPTION = "INT8 / bfloat16 models against float32: detector box F1, classifier top-1"
 #: The precisions checked against float32.
-REDUCED_PRECISIONS = ("int8", "bfloat16")
+REDUCED_PRECISIONS = ("int8", "bfloat16", "mixed")
 DETECTOR_MIN_F1 = 0.97
 CLASSIFIER_MIN_TOP1 = 0.95
 MATCH_IOU = 0.5
@@ -248,7 +249,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def runnable_precisions() -> list[str]:
     """The reduced precisions this machine can check: int8 when both bundled INT8 files are
-    present, bfloat16 when OpenVINO reports native bfloat16 on this CPU."""
+    present, bfloat16 and mixed when OpenVINO reports native bfloat16 on this CPU."""
     from fallguard.models._openvino import native_bfloat16
     from fallguard.models.classifier import CLASSIFIER_FILES, DEFAULT_CLASSIFIER
     from fallguard.models.nanodet import NANODET_FILE
@@ -259,7 +260,7 @@ def runnable_precisions() -> list[str]:
     if all((models_dir() / precision_file(f, "int8")).is_file() for f in files):
         out.append("int8")
     if native_bfloat16():
-        out.append("bfloat16")
+        out += ["bfloat16", "mixed"]
     return out
 
 
@@ -271,7 +272,8 @@ def evaluate(
 ) -> dict[str, Any]:
     """Both agreements (module doc) of `precision` against float32 and whether each passes,
     as a JSON-able dict. ``detector_file`` / ``classifier_file``: the files run in
-    `precision` (default: the bundled ones; for bfloat16, the float32 files)."""
+    `precision` (default: the bundled ones; for bfloat16 and mixed, the float32 files;
+    mixed is the classifier's, its detector runs bfloat16)."""
     from fallguard.models.classifier import Classifier
     from fallguard.models.detector import load_detector
     from fallguard.pipeline.config import PipelineConfig
@@ -283,8 +285,10 @@ def evaluate(
     crops = pipeline_crops(images, cfg)
     threshold = cfg.detector_score_threshold
     det32 = load_detector("nanodet", precision="float32", score_threshold=threshold)
+    # mixed is the classifier's precision; its detector is the bfloat16 one.
+    det_precision = "bfloat16" if precision == "mixed" else precision
     det_test = load_detector(
-        "nanodet", detector_file, precision=precision, score_threshold=threshold
+        "nanodet", detector_file, precision=det_precision, score_threshold=threshold
     )
     det = detector_agreement(det32, det_test, images)
     clf32 = Classifier(precision="float32")

@@ -27,6 +27,15 @@ from fallguard.models.paths import (
 )
 from fallguard.models.types import Classification
 
+#: The precision that runs bfloat16 and re-runs the unsure crops in float32.
+MIXED = "mixed"
+BFLOAT16 = "bfloat16"
+#: mixed: crops whose top two probabilities differ by less are run again in float32.
+#: Chosen on the calibration crops (tools/choose_rerun_margin.py, models/README.md): the
+#: bfloat16 top-1 disagreements with float32 are near-ties (31 of 32 under 0.06); 0.02
+#: re-runs a fifth of the crops for 0.987 agreement there.
+MIXED_RERUN_MARGIN = 0.02
+
 CLASSIFIER_FILES = {
     "efficientnet-lite0": "efficientnet_lite0.onnx",
     "efficientnet-lite1": "efficientnet_lite1.onnx",
@@ -97,7 +106,10 @@ class Classifier:
         `fallguard.models._onnx.make_session`).
     precision : "float32" or "int8": which bundled file of `name` when `path` is None
         (only Lite0 is quantized, by tools/quantize_models.py); "bfloat16": the float32
-        file (or `path`) on OpenVINO with bfloat16 inference.
+        file (or `path`) on OpenVINO with bfloat16 inference; "mixed": bfloat16, and the
+        crops whose two most probable classes lie within `rerun_margin` run again in
+        float32 (onnxruntime); "auto": mixed on a CPU with native bfloat16, else float32.
+    rerun_margin : see "mixed" (a probability difference).
     """
 
     def __init__(
@@ -108,9 +120,10 @@ class Classifier:
         center_crop: bool = False,
         allow_spinning: bool = True,
         precision: str = DEFAULT_CLASSIFIER_PRECISION,
+        rerun_margin: float = MIXED_RERUN_MARGIN,
     ) -> None:
         _check_name(name)
-        precision = resolve_precision(precision)
+        precision = resolve_precision(precision, reduced=MIXED)
         self.precision = precision
         if path is None:
             self.path = bundled_model(precision_file(CLASSIFIER_FILES[name], precision))
@@ -119,9 +132,20 @@ class Classifier:
         self.name = name
         self.center_crop = center_crop
         self.classes: tuple[ImageNetClass, ...] = imagenet_classes()
+        mixed = precision == MIXED
         self.session = make_session(
-            self.path, intra_op_threads, allow_spinning=allow_spinning, precision=precision
+            self.path,
+            intra_op_threads,
+            allow_spinning=allow_spinning,
+            precision=BFLOAT16 if mixed else precision,
         )
+        # mixed: the float32 session that runs the unsure crops again.
+        self.check_session = (
+            make_session(self.path, intra_op_threads, allow_spinning=allow_spinning)
+            if mixed
+            else None
+        )
+        self.rerun_margin = rerun_margin
         inp = self.session.get_inputs()[0]
         shape = inp.shape
         if len(shape) != 4 or shape[1] != 3 or not isinstance(shape[2], int):
@@ -133,12 +157,20 @@ class Classifier:
             raise InputError(self.path, f"{n_out} outputs but {len(self.classes)} ImageNet names")
 
     def probabilities(self, crops: Sequence[np.ndarray]) -> np.ndarray:
-        """(N, 1000) float64 class probabilities of the crops, one onnxruntime call."""
+        """(N, 1000) float64 class probabilities of the crops, one batched call (mixed:
+        a second, float32 one on the crops whose two most probable classes are within
+        ``rerun_margin``)."""
         if len(crops) == 0:
             return np.zeros((0, len(self.classes)))
         batch = preprocess_crops(crops, self.input_size_px, self.center_crop)
-        logits = self.session.run(None, {self.input_name: batch})[0]
-        return softmax(logits)
+        probs = softmax(self.session.run(None, {self.input_name: batch})[0])
+        if self.check_session is not None:
+            top2 = np.partition(probs, -2, axis=1)[:, -2:]
+            unsure = np.flatnonzero(top2[:, 1] - top2[:, 0] < self.rerun_margin)
+            if len(unsure):
+                logits = self.check_session.run(None, {self.input_name: batch[unsure]})[0]
+                probs[unsure] = softmax(logits)
+        return probs
 
     def classify_batch(
         self, crops: Sequence[np.ndarray], top_k: int = DEFAULT_TOP_K

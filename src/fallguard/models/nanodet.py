@@ -124,6 +124,8 @@ class NanoDetDetector:
         from fallguard.models.labels import coco_names
 
         precision = resolve_precision(precision)
+        if precision == "mixed":
+            raise InputError("precision", "mixed is the classifier's; NanoDet runs bfloat16")
         self.precision = precision
         if path is None:
             self.path = bundled_model(precision_file(NANODET_FILE, precision))

@@ -35,30 +35,33 @@ def bundled_model(filename: str) -> Path:
 
 
 #: Numeric precisions of the bundled models: the float32 original, its INT8 static
-#: quantization (``tools/quantize_models.py``) and bfloat16 inference of the float32 file on
-#: OpenVINO (CPUs with native bfloat16 only); both checked by ``fallguard eval quantization``.
-PRECISIONS = ("float32", "int8", "bfloat16")
-#: A precision setting that picks bfloat16 where the CPU has it natively, else float32.
+#: quantization (``tools/quantize_models.py``), bfloat16 inference of the float32 file on
+#: OpenVINO (CPUs with native bfloat16 only), and ``mixed`` (classifier only): bfloat16
+#: with the unsure crops run again in float32 (``fallguard.models.classifier``). All are
+#: checked by ``fallguard eval quantization``.
+PRECISIONS = ("float32", "int8", "bfloat16", "mixed")
+#: A precision setting that picks a model's checked reduced precision where the CPU has
+#: native bfloat16, else float32.
 AUTO_PRECISION = "auto"
 #: Precisions that run the float32 file (the runtime changes the arithmetic, not the file).
-FLOAT32_FILE_PRECISIONS = ("float32", "bfloat16")
+FLOAT32_FILE_PRECISIONS = ("float32", "bfloat16", "mixed")
 INT8_SUFFIX = ".int8"
 #: The defaults: a reduced precision only where it agrees with float32 and pays
 #: (``models/README.md``: ``fallguard eval quantization``, ``fallguard bench pipeline``).
-#: NanoDet in bfloat16 agrees (box F1 1.000); the classifier does not (top-1 0.934 < 0.95),
-#: nor does either in INT8.
+#: "auto" is bfloat16 for NanoDet (box F1 1.000) and mixed for the classifier (top-1
+#: 0.989; bfloat16 alone gives 0.934 < 0.95); INT8 fails for both.
 DEFAULT_NANODET_PRECISION = AUTO_PRECISION
-DEFAULT_CLASSIFIER_PRECISION = "float32"
+DEFAULT_CLASSIFIER_PRECISION = AUTO_PRECISION
 
 
-def resolve_precision(precision: str) -> str:
-    """`precision` with ``"auto"`` replaced by ``"bfloat16"`` when OpenVINO is installed and
-    the CPU has native bfloat16 (Intel AMX or AVX-512 BF16), else by ``"float32"``;
-    InputError for an unknown precision."""
+def resolve_precision(precision: str, reduced: str = "bfloat16") -> str:
+    """`precision` with ``"auto"`` replaced by `reduced` (the model's checked reduced
+    precision) when OpenVINO is installed and the CPU has native bfloat16 (Intel AMX or
+    AVX-512 BF16), else by ``"float32"``; InputError for an unknown precision."""
     from fallguard.models._openvino import native_bfloat16
 
     if precision == AUTO_PRECISION:
-        return "bfloat16" if native_bfloat16() else "float32"
+        return reduced if native_bfloat16() else "float32"
     if precision not in PRECISIONS:
         choices = (*PRECISIONS, AUTO_PRECISION)
         raise InputError("precision", f"unknown precision {precision!r} (choose from {choices})")

@@ -47,8 +47,10 @@ class PipelineConfig:
         ImageNet classifier ("efficientnet-lite0" bundled); "none" disables naming.
     classifier_path : str or None
     classifier_precision : str
-        As ``detector_precision``, for the classifier; the default is float32 (bfloat16
-        does not pass the agreement check).
+        As ``detector_precision``, for the classifier, and "mixed": bfloat16 with the
+        crops whose two most probable classes are near-ties run again in float32. "auto"
+        (default) is mixed where the CPU has native bfloat16 (bfloat16 alone does not pass
+        the agreement check, mixed does), else float32.
     classify_matched_objects : bool
         Also classify depth objects that a detector box already explains. Off by
         default: the fusion keeps the detector's label for them unless the classifier is

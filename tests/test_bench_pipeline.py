@@ -34,3 +34,29 @@ def test_bench_pipeline_reports_references_settings_and_sequences(
     assert {"depth_path", "detector", "classification", "total"} <= set(stages)
     assert 0 < stages["classification"] <= stages["total"]
     assert rep["load_average_1min_start"] is not None
+
+
+def test_paper_ratio_is_the_median_of_neighbouring_rounds() -> None:
+    import argparse
+
+    import numpy as np
+
+    from fallguard.bench.models import DARKNET_CFG
+    from fallguard.bench.pipeline import PAPER_RATIO_ROUNDS, _paper_stack
+    from fallguard.sim import NoiseModel, paper_scene, render
+
+    if not DARKNET_CFG.is_file():
+        pytest.skip(f"{DARKNET_CFG} absent (apt darknet)")
+    frame, _ = render(paper_scene(), noise=NoiseModel(), seed=0)
+    ours = iter([10.0, 1000.0, 20.0, 40.0, 80.0])
+    rows, yolo_ms, ratio = _paper_stack(
+        argparse.Namespace(threads=2, repeats=1), frame, lambda: next(ours)
+    )
+    detector = rows[0]
+    assert detector["what"].startswith("paper: YOLOv3-spp") and detector["n"] == PAPER_RATIO_ROUNDS
+    assert yolo_ms == detector["median_ms"] and yolo_ms > 0
+    # Each detector run is divided by the frame time measured right after it: the rounds
+    # here are 10, 1000 and 20 ms, so the median ratio is the detector's time over 20 ms
+    # to within the spread of its three runs.
+    assert detector["min_ms"] / 20.0 <= ratio <= detector["max_ms"] / 20.0
+    assert np.isfinite(ratio)

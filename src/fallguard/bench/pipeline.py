@@ -12,7 +12,9 @@ repeat runs every setting once, in turn) so that a load change on a shared machi
 them alike; compare them within one run. Per-stage medians come from ``DetectionResult.timings_ms``.
 
 The same run times the machine's references (NanoDet alone, a fixed numpy kernel), so that
-runs on different machines can be compared, and prints the load average.
+runs on different machines can be compared, and prints the load average. The ratio to the
+paper's detector is the median over rounds of one detector run and, right after it, the
+default on every bench frame.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ import os
 import statistics
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -41,6 +44,8 @@ TUM_DEPTH_SCALE_M = 0.0002
 KERNEL_N = 384
 #: Crops the paper's stack classifies per frame (one call each, as in the paper).
 PAPER_CROPS = 5
+#: Rounds of the paper's detector, each followed by our default on every bench frame.
+PAPER_RATIO_ROUNDS = 3
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -224,13 +229,18 @@ def _references(args: argparse.Namespace) -> list[dict[str, Any]]:
     ]
 
 
-def _paper_stack(args: argparse.Namespace, frame: Any) -> tuple[list[dict[str, Any]], float]:
+def _paper_stack(
+    args: argparse.Namespace, frame: Any, ours_ms: Callable[[], float]
+) -> tuple[list[dict[str, Any]], float, float]:
     """The paper's stack on `frame`: YOLOv3-spp 608 (OpenCV DNN, generated weights of the
     right size: the cost does not depend on their values), EfficientNet-Lite0 float32 per
-    crop (one call each) and the Open3D depth baseline; rows and the detector's median."""
+    crop (one call each) and the Open3D depth baseline; rows, the detector's median and
+    the median over rounds of its time over ``ours_ms()`` (our default's median frame
+    time, measured right after each detector run: this host's speed drifts by a third
+    within minutes, so the ratio comes from neighbouring measurements)."""
     import cv2
 
-    from fallguard.bench._timing import measurement, time_ms
+    from fallguard.bench._timing import measurement, summarize_ms, time_ms
     from fallguard.bench.models import DARKNET_CFG, DARKNET_INPUT_PX
     from fallguard.models.classifier import Classifier
     from fallguard.models.darknet import DarknetDetector
@@ -239,14 +249,22 @@ def _paper_stack(args: argparse.Namespace, frame: Any) -> tuple[list[dict[str, A
 
     what = f"paper: YOLOv3-spp {DARKNET_INPUT_PX}, OpenCV DNN (gen. weights)"
     if not DARKNET_CFG.is_file():
-        return [{"what": what, "skipped": f"{DARKNET_CFG} absent (apt darknet)"}], float("nan")
+        skipped = [{"what": what, "skipped": f"{DARKNET_CFG} absent (apt darknet)"}]
+        return skipped, float("nan"), float("nan")
     cv2.setNumThreads(args.threads)
     rows = []
     repeats = max(1, min(args.repeats, 3))
     with tempfile.TemporaryDirectory(prefix="fallguard-bench-") as tmp:
         weights = write_generated_weights(DARKNET_CFG, Path(tmp) / "generated.weights")
         det = DarknetDetector(DARKNET_CFG, weights, DetectorConfig(input_size_px=DARKNET_INPUT_PX))
-        yolo = time_ms(lambda: det.detect(frame.color), repeats, 1)
+        det.detect(frame.color)  # warm-up
+        yolo_runs, ratios = [], []
+        for _ in range(max(PAPER_RATIO_ROUNDS, repeats)):
+            t0 = time.perf_counter()
+            det.detect(frame.color)
+            yolo_runs.append((time.perf_counter() - t0) * 1e3)
+            ratios.append(yolo_runs[-1] / ours_ms())
+        yolo = summarize_ms(yolo_runs)
     rows.append(measurement(what, yolo))
     clf = Classifier(precision="float32", intra_op_threads=args.threads)
     crop = np.ascontiguousarray(frame.color[100:324, 100:324])
@@ -268,7 +286,7 @@ def _paper_stack(args: argparse.Namespace, frame: Any) -> tuple[list[dict[str, A
         )
     except Exception as exc:  # the optional extra is missing
         rows.append({"what": "paper: depth baseline (Open3D)", "skipped": str(exc)})
-    return rows, yolo["median_ms"]
+    return rows, yolo["median_ms"], statistics.median(ratios)
 
 
 def _load() -> float | None:
@@ -321,13 +339,23 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         f"{'ok' if all_max['default'] <= TARGET_MAX_MS else 'MISSED'}"
     )
     if not getattr(args, "no_paper_stack", False):
-        paper_rows, yolo_ms = _paper_stack(args, frames[0][1])
+        default_pipeline = pipelines[0]
+
+        def ours_ms() -> float:
+            times = []
+            for _, frame, semantic_map in frames:
+                default_pipeline.semantic_map = semantic_map
+                t0 = time.perf_counter()
+                default_pipeline.process(frame)
+                times.append((time.perf_counter() - t0) * 1e3)
+            return statistics.median(times)
+
+        paper_rows, yolo_ms, ratio = _paper_stack(args, frames[0][1], ours_ms)
         results += paper_rows
         if np.isfinite(yolo_ms):
             stack_ms = sum(r.get("median_ms", 0.0) for r in paper_rows)
-            ratio = yolo_ms / default_ms
             extra["speedup_vs_paper_detector"] = round(ratio, 1)
-            extra["speedup_vs_paper_stack"] = round(stack_ms / default_ms, 1)
+            extra["speedup_vs_paper_stack"] = round(ratio * stack_ms / yolo_ms, 1)
             extra["speedup_target"] = (
                 f">= {TARGET_SPEEDUP:g}x: {'ok' if ratio >= TARGET_SPEEDUP else 'MISSED'}"
             )

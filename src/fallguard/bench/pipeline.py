@@ -113,26 +113,11 @@ PRECISION_NAMES = {
 }
 
 
-def _runnable_precisions(filename: str, classifier: bool = False) -> list[str]:
-    """The precisions of bundled model `filename` that run here: float32; int8 when its
-    file is bundled; bfloat16 (and mixed, for the `classifier`) on a CPU with native
-    bfloat16."""
-    from fallguard.models._openvino import native_bfloat16
-    from fallguard.models.paths import models_dir, precision_file
-
-    out = ["float32"]
-    if (models_dir() / precision_file(filename, "int8")).is_file():
-        out.append("int8")
-    if native_bfloat16():
-        out += ["bfloat16", "mixed"] if classifier else ["bfloat16"]
-    return out
-
-
 def _settings(threads: int) -> list[tuple[str, Any]]:
     """The default and the alternatives its choices are made from."""
     from dataclasses import replace
 
-    from fallguard.models.paths import resolve_precision
+    from fallguard.models.paths import resolve_precision, runnable_precisions
     from fallguard.pipeline import PipelineConfig
 
     base = PipelineConfig(threads=threads)
@@ -163,7 +148,7 @@ def _settings(threads: int) -> list[tuple[str, Any]]:
         classifier = what == "classifier"
         reduced = "mixed" if classifier else "bfloat16"
         default = resolve_precision(getattr(base, field), reduced)
-        for other in _runnable_precisions(filename, classifier):
+        for other in runnable_precisions(filename, classifier):
             if other != default:
                 overrides: dict[str, Any] = {field: other}
                 out.append((f"{PRECISION_NAMES[other]} {what}", replace(base, **overrides)))
@@ -197,6 +182,7 @@ def _references(args: argparse.Namespace) -> list[dict[str, Any]]:
     """NanoDet alone on the chelsea frame and a fixed numpy kernel."""
     from fallguard.bench._timing import measurement, time_ms
     from fallguard.models.detector import DetectorConfig, load_detector
+    from fallguard.models.paths import runnable_precisions
     from fallguard.models.sample_images import chelsea_frame
 
     frame = chelsea_frame().rgb
@@ -206,7 +192,7 @@ def _references(args: argparse.Namespace) -> list[dict[str, Any]]:
     rng = np.random.default_rng(0)
     a, b = rng.random((KERNEL_N, KERNEL_N)), rng.random((KERNEL_N, KERNEL_N))
     extra = []
-    if "bfloat16" in _runnable_precisions("nanodet.onnx"):
+    if "bfloat16" in runnable_precisions("nanodet.onnx"):
         det16 = load_detector(
             "nanodet", precision="bfloat16", config=DetectorConfig(intra_op_threads=args.threads)
         )

@@ -250,18 +250,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def runnable_precisions() -> list[str]:
     """The reduced precisions this machine can check: int8 when both bundled INT8 files are
     present, bfloat16 and mixed when OpenVINO reports native bfloat16 on this CPU."""
-    from fallguard.models._openvino import native_bfloat16
     from fallguard.models.classifier import CLASSIFIER_FILES, DEFAULT_CLASSIFIER
     from fallguard.models.nanodet import NANODET_FILE
-    from fallguard.models.paths import models_dir, precision_file
+    from fallguard.models.paths import runnable_precisions as runnable
 
-    out = []
-    files = (NANODET_FILE, CLASSIFIER_FILES[DEFAULT_CLASSIFIER])
-    if all((models_dir() / precision_file(f, "int8")).is_file() for f in files):
-        out.append("int8")
-    if native_bfloat16():
-        out += ["bfloat16", "mixed"]
-    return out
+    detector = runnable(NANODET_FILE)
+    classifier = runnable(CLASSIFIER_FILES[DEFAULT_CLASSIFIER], classifier=True)
+    # mixed is the classifier's alone; its check runs the bfloat16 detector beside it.
+    return [p for p in REDUCED_PRECISIONS if p in classifier and (p in detector or p == "mixed")]
 
 
 def evaluate(

@@ -68,6 +68,20 @@ def resolve_precision(precision: str, reduced: str = "bfloat16") -> str:
     return precision
 
 
+def runnable_precisions(filename: str, classifier: bool = False) -> list[str]:
+    """The precisions of bundled model `filename` that run here: float32; int8 when its
+    INT8 file is bundled; bfloat16 (and mixed, for the `classifier`) on a CPU with native
+    bfloat16."""
+    from fallguard.models._openvino import native_bfloat16
+
+    out = ["float32"]
+    if (models_dir() / precision_file(filename, "int8")).is_file():
+        out.append("int8")
+    if native_bfloat16():
+        out += ["bfloat16", "mixed"] if classifier else ["bfloat16"]
+    return out
+
+
 def precision_file(filename: str, precision: str) -> str:
     """The bundled file name of `filename` (the float32 model) in `precision`.
 

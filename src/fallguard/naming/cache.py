@@ -40,6 +40,7 @@ import numpy as np
 
 from fallguard.depth.types import DepthObject
 from fallguard.models.types import Classification
+from fallguard.naming.cleared import PoseMemory, sizes_match
 from fallguard.naming.config import NamingConfig
 from fallguard.naming.name import choose_name
 from fallguard.vocab.categories import UNNAMED
@@ -117,8 +118,6 @@ class NameCache:
     POSITION_WINDOW = 10
 
     def __init__(self, config: NamingConfig | None = None) -> None:
-        from fallguard.naming.cleared import PoseMemory
-
         self.config = cfg = config or NamingConfig()
         self.things: dict[int, NamedThing] = {}
         self.frame = 0
@@ -204,8 +203,7 @@ class NameCache:
             thing = self.things[tid]
             size = _size_m(objects[i])
             same_size = size is not None and any(
-                max(size, seen) <= cfg.track_max_size_change * min(size, seen)
-                for seen in thing.sizes_m
+                sizes_match(size, seen, cfg.track_max_size_change) for seen in thing.sizes_m
             )
             fresh = self.frame - thing.classified_at < cfg.track_recheck_frames
             confirmed = thing.classified_frames >= cfg.track_confirm_frames

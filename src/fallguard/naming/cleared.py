@@ -25,6 +25,12 @@ from typing import Any
 import numpy as np
 
 
+def sizes_match(a_m: float, b_m: float, max_change: float) -> bool:
+    """Whether two sizes (m, > 0) are of the same thing: within the factor `max_change`
+    of each other (the name cache's and the pose memory's rule)."""
+    return max(a_m, b_m) <= max_change * min(a_m, b_m)
+
+
 @dataclass
 class NoPersonSeen:
     """One remembered verdict: the candidate's world position (3,) and size (m), the best
@@ -68,8 +74,7 @@ class PoseMemory:
         p = np.asarray(position_world_m, dtype=np.float64)
         for v in self.verdicts:
             near = float(np.linalg.norm(p - v.position_world_m)) <= self.match_radius_m
-            lo, hi = sorted((size_m, v.size_m))
-            if near and hi <= self.max_size_change * lo:
+            if near and sizes_match(size_m, v.size_m, self.max_size_change):
                 return True
         return False
 

@@ -10,8 +10,8 @@
 frame: what cannot be done is skipped with a warning (no depth, or all invalid: RGB path
 only, positions from the floor ray).
 
-Within a frame the stages run in pipeline order: the depth path, the detector (in its
-thread while the depth path runs), localization, fusion's association of depth pieces to
+Within a frame the stages run in pipeline order: the depth path, the wall search and
+the person candidates of depth (the detector runs in its thread meanwhile), localization, fusion's association of depth pieces to
 detections, the person stage (the pose model on person boxes and on depth objects with a
 lying body's size), naming of the pieces no detection explains nor the pose model calls a
 person (and that the range, height and map rules leave), the fused objects with those
@@ -58,6 +58,17 @@ from fallguard.rgb.localize import LocalizedDetection, localize_detections
 from fallguard.rules.config import RulesConfig
 from fallguard.rules.judge import RuleContext, apply_rules, ruled_out_by_place
 from fallguard.rules.semantic_map import SemanticMap, load_map
+
+
+@dataclasses.dataclass
+class _DepthPeople:
+    """The depth candidates of one frame for the person stage, with their world
+    positions (None without a pose) and the sequence's pose memory they were checked
+    against (None: single frame or no pose)."""
+
+    memory: PoseMemory | None
+    candidates: list[PersonCandidate] = dataclasses.field(default_factory=list)
+    positions_world_m: list[np.ndarray | None] = dataclasses.field(default_factory=list)
 
 
 class Pipeline:
@@ -169,6 +180,14 @@ class Pipeline:
         # What the place rules (range, height, map, structure) say of each depth object,
         # once: such an object is neither classified nor tried as a person.
         place = [ruled_out_by_place(o, self.rules, ctx) for o in objects]
+        # The depth objects that could be a person need no detector box: grouped (and
+        # the sequence's clear ones left out) while the detector still runs.
+        t = time.perf_counter()
+        memory = names.pose_memory if names is not None else None
+        depth_people = self._depth_person_candidates(
+            frame, depth_frame, floor, objects, place, memory
+        )
+        person_ms = _ms(t)
         named: list[NamedDepthObject] | None = None
         if detector_future is not None and cfg.classify_while_detecting:
             # The detector is still running in its thread: name the depth objects now,
@@ -182,11 +201,8 @@ class Pipeline:
         localized = self._localize(frame, depth_frame, detections, floor, warnings)
         timings["localization"] = _ms(t)
         t = time.perf_counter()
-        memory = names.pose_memory if names is not None else None
-        people = self._find_people(
-            frame, depth_frame, floor, objects, detections, place, warnings, memory
-        )
-        timings["person"] = _ms(t)
+        people = self._find_people(frame, depth_frame, floor, detections, depth_people, warnings)
+        timings["person"] = person_ms + _ms(t)
 
         t = time.perf_counter()
         association = associate(localized, objects, cfg.fusion, self.naming.min_size_m)
@@ -336,46 +352,61 @@ class Pipeline:
             )
         return localized
 
-    def _find_people(
+    def _depth_person_candidates(
         self,
         frame: Frame,
         depth_frame: Frame | None,
         floor: FloorPlane,
         objects: list[DepthObject],
-        detections: list[Detection2D],
         place: list[tuple[str, str] | None],
-        warnings: list[str],
-        memory: PoseMemory | None = None,
-    ) -> list[PersonFinding]:
-        """The people among the person boxes and the person-sized depth objects (none
-        when the stage is off or nothing in view could be a person).
+        memory: PoseMemory | None,
+    ) -> _DepthPeople:
+        """The person-sized depth objects and groups to try with the pose model (none
+        when the stage is off or there is no depth).
 
         The depth objects that the range, height, map or structure rules rule out by their
         place are left out before the candidates are grouped (as they are not classified):
         a body on the floor is not on a table, nor part of a wall, and their footprints
-        are not measured. With the sequence's ``memory`` (and a camera pose), depth
-        candidates in which the pose model clearly found no person are not tried again
+        are not measured. With the sequence's ``memory`` (and a camera pose), candidates
+        in which the pose model clearly found no person are not tried again
         (`fallguard.naming.cleared`)."""
+        found = _DepthPeople(memory if frame.T_world_camera is not None else None)
+        if self.pose is None:
+            return found
+        if found.memory is not None:
+            found.memory.start_frame()  # every frame counts, with or without depth
+        if depth_frame is None:
+            return found
+        free = [i for i, verdict in enumerate(place) if verdict is None]
+        candidates = depth_candidates(objects, depth_frame, floor, self.config.person, free)
+        for c in candidates:
+            p = None
+            if found.memory is not None:
+                p = candidate_position_world_m(c.members, objects)
+                if found.memory.seen_clear(p, c.length_m):
+                    continue
+            found.candidates.append(c)
+            found.positions_world_m.append(p)
+        return found
+
+    def _find_people(
+        self,
+        frame: Frame,
+        depth_frame: Frame | None,
+        floor: FloorPlane,
+        detections: list[Detection2D],
+        depth_people: _DepthPeople,
+        warnings: list[str],
+    ) -> list[PersonFinding]:
+        """The people among the person boxes and the depth candidates of
+        :meth:`_depth_person_candidates` (none when the stage is off or nothing in view
+        could be a person). The depth candidates the pose model clearly rejects are
+        remembered in the sequence's memory."""
         if self.pose is None:
             return []
         pcfg = self.config.person
-        candidates = person_box_candidates(detections, pcfg)
-        if depth_frame is not None:
-            free = [i for i, verdict in enumerate(place) if verdict is None]
-            candidates += depth_candidates(objects, depth_frame, floor, pcfg, free)
-        positions: dict[int, np.ndarray | None] = {}
-        if memory is not None and frame.T_world_camera is not None:
-            memory.start_frame()
-            kept: list[PersonCandidate] = []
-            for c in candidates:
-                p = None
-                if c.source == "depth":
-                    p = candidate_position_world_m(c.members, objects)
-                    if memory.seen_clear(p, c.length_m):
-                        continue
-                positions[len(kept)] = p
-                kept.append(c)
-            candidates = kept
+        boxes = person_box_candidates(detections, pcfg)
+        candidates = boxes + depth_people.candidates
         if not candidates:
             return []
         # Depth not used (invalid or at a wrong scale): keypoints from the floor ray.
@@ -386,10 +417,13 @@ class Pipeline:
         except Exception as exc:  # a pose model failure must not stop the frame
             warnings.append(f"person stage failed ({type(exc).__name__}: {exc})")
             return []
-        if memory is not None and positions:
+        memory = depth_people.memory
+        if memory is not None:
             for k, score in scores.items():
-                if candidates[k].source == "depth" and score < pcfg.memory_max_score:
-                    memory.remember(positions[k], candidates[k].length_m, score)
+                j = k - len(boxes)
+                if j >= 0 and score < pcfg.memory_max_score:
+                    c = depth_people.candidates[j]
+                    memory.remember(depth_people.positions_world_m[j], c.length_m, score)
         return people
 
     def _executor(self) -> ThreadPoolExecutor:

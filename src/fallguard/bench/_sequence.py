@@ -68,6 +68,7 @@ def run_times_ms(bag: Path, pipeline_config: Any) -> dict[str, Any]:
     from fallguard.tracking import HazardMap
 
     pipeline = Pipeline(pipeline_config)
+    pipeline.warm_up()  # as `fallguard run` does
     names = NameCache(pipeline_config.naming)
     hazard_map = HazardMap()
     totals, classified, reused = [], [], 0

@@ -208,6 +208,8 @@ def run(args: argparse.Namespace) -> int:
     frame_count(args.max_frames)
     args.depth_scale = depth_scale(args.depth_scale)
     pipeline = Pipeline(_config(args))
+    if args.source is not None:
+        pipeline.warm_up()  # many frames: the first ones should not pay the models' set-up
     tune_process()  # the gc freeze covers the loaded models
 
     def frames() -> Iterator[tuple[Frame, list[str], int]]:

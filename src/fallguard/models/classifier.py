@@ -172,6 +172,19 @@ class Classifier:
                 probs[unsure] = softmax(logits)
         return probs
 
+    def warm_up(self, max_batch: int) -> None:
+        """Run every batch size from 1 to `max_batch` once on blank input, in each session.
+
+        OpenVINO prepares its kernels for an input shape on the first inference of that
+        shape: 35-50 ms per batch size on the 2-core Xeon of the README, paid in a frame
+        unless done here."""
+        s = self.input_size_px
+        sessions = [self.session] + ([self.check_session] if self.check_session else [])
+        for n in range(1, max(1, int(max_batch)) + 1):
+            blank = np.zeros((n, 3, s, s), np.float32)
+            for session in sessions:
+                session.run(None, {self.input_name: blank})
+
     def classify_batch(
         self, crops: Sequence[np.ndarray], top_k: int = DEFAULT_TOP_K
     ) -> list[list[Classification]]:

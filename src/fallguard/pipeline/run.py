@@ -10,12 +10,12 @@
 frame: what cannot be done is skipped with a warning (no depth, or all invalid: RGB path
 only, positions from the floor ray).
 
-Within a frame the stages run in pipeline order: the depth path, the wall search and
-the person candidates of depth (the detector runs in its thread meanwhile), localization, fusion's association of depth pieces to
-detections, the person stage (the pose model on person boxes and on depth objects with a
-lying body's size), naming of the pieces no detection explains nor the pose model calls a
-person (and that the range, height and map rules leave), the fused objects with those
-names and the people found, the rules.
+Within a frame the stages run in pipeline order: the depth path, the wall search and the
+depth objects that could be a person (the detector runs in its thread meanwhile),
+localization, fusion's association of depth pieces to detections, the person stage (the
+pose model on person boxes and on those depth objects), naming of the pieces no detection
+explains nor the pose model calls a person (and that the range, height and map rules
+leave), the fused objects with those names and the people found, the rules.
 """
 
 from __future__ import annotations
@@ -58,6 +58,9 @@ from fallguard.rgb.localize import LocalizedDetection, localize_detections
 from fallguard.rules.config import RulesConfig
 from fallguard.rules.judge import RuleContext, apply_rules, ruled_out_by_place
 from fallguard.rules.semantic_map import SemanticMap, load_map
+
+#: Side of the blank image of :meth:`Pipeline.warm_up`.
+_WARM_UP_IMAGE_PX = 64
 
 
 @dataclasses.dataclass
@@ -119,6 +122,24 @@ class Pipeline:
             from fallguard.models.pose import PoseEstimator
 
             self.pose = PoseEstimator(intra_op_threads=cfg.threads, allow_spinning=False)
+
+    def warm_up(self) -> float:
+        """Run each model once on blank input (the classifier at every batch size naming
+        can give it), so that the first frames of a sequence do not pay the runtimes' set-up
+        of each input shape; returns the time taken in ms. The long-running entry points
+        (``fallguard run``, ``detect`` on a source, the ROS nodes) call it after loading."""
+        t = time.perf_counter()
+        # Any size: the detector and the pose model scale it to their fixed inputs.
+        blank = np.zeros((_WARM_UP_IMAGE_PX, _WARM_UP_IMAGE_PX, 3), np.uint8)
+        if self.config.parallel_paths:  # in the thread it runs in with a depth frame
+            self._executor().submit(self._detect, blank).result()
+        else:
+            self._detect(blank)
+        if self.classifier is not None:
+            self.classifier.warm_up(self.naming.max_objects)
+        if self.pose is not None:
+            self.pose.estimate(blank)
+        return _ms(t)
 
     def use_depth_sensor(self, sensor: str) -> None:
         """Take ``sensor`` (a preset of :mod:`fallguard.depth.sensors`) for ``[depth]

@@ -407,6 +407,7 @@ def main(argv: list[str] | None = None) -> int:
     except InputError as exc:
         rospy.logfatal("fallguard: %s", exc)
         return 2
+    rospy.loginfo("fallguard: models warmed up in %.0f ms", pipeline.warm_up())
     # The node owns its process: tune it once the models are loaded (fallguard.runtime).
     tuning = tune_process()
     rospy.loginfo(

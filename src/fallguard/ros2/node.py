@@ -369,8 +369,10 @@ class FallguardNode:
         config = PipelineConfig.from_dict(tables, "parameters", base_dir=base_dir)
         self.model_state = "loading"
         self.pipeline = Pipeline(config)
+        warm_ms = self.pipeline.warm_up()  # not in the first frames after activation
         self._camera.reset()  # a new pipeline: its sensor is guessed anew
         self.model_state = "loaded"
+        self.log.info(f"fallguard: models loaded and warmed up ({warm_ms:.0f} ms)")
         self.names = NameCache(config.naming)
         self.hazard_map = HazardMap(tracking_config)
         self.enabled = self.settings.enabled

@@ -9,23 +9,10 @@ from typing import Any
 import numpy as np
 import pytest
 
+from fallguard.models._openvino import OpenVinoSession, native_bfloat16
+from fallguard.models.classifier import Classifier
 from fallguard.pipeline import Pipeline, PipelineConfig
 from fallguard.sim import NoiseModel, paper_scene, render
-
-
-class _Recorder:
-    """Runs the real session and records the batch size of each run."""
-
-    def __init__(self, session: Any) -> None:
-        self.session = session
-        self.batches: list[int] = []
-
-    def run(self, names: Any, feeds: dict[str, np.ndarray]) -> Any:
-        self.batches.append(int(next(iter(feeds.values())).shape[0]))
-        return self.session.run(names, feeds)
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self.session, name)
 
 
 def _without_timings(result: Any) -> str:
@@ -39,20 +26,30 @@ def paper_frame() -> Any:
     return render(paper_scene(), noise=NoiseModel(), seed=0)[0]
 
 
-def test_warm_up_runs_every_batch_size_naming_can_give() -> None:
-    pipeline = Pipeline(PipelineConfig())
+@pytest.mark.skipif(not native_bfloat16(), reason="this CPU has no native bfloat16 (AMX / BF16)")
+def test_warm_up_runs_every_batch_size_naming_can_give(monkeypatch) -> None:
+    pipeline = Pipeline(PipelineConfig())  # mixed precision here: bfloat16 on OpenVINO
     clf = pipeline.classifier
-    assert clf is not None
-    clf.session = main = _Recorder(clf.session)
-    check = None
-    if clf.check_session is not None:  # mixed precision: the float32 re-run session too
-        clf.check_session = check = _Recorder(clf.check_session)
-    ms = pipeline.warm_up()
-    assert ms > 0.0
-    sizes = list(range(1, pipeline.naming.max_objects + 1))
-    assert main.batches == sizes
-    if check is not None:
-        assert check.batches == sizes
+    assert clf is not None and isinstance(clf.session, OpenVinoSession)
+    batches: list[tuple[int, ...]] = []
+    real_run = OpenVinoSession.run
+
+    def run_and_record(self: OpenVinoSession, names: Any, feeds: dict[str, np.ndarray]) -> Any:
+        batches.append(next(iter(feeds.values())).shape)
+        return real_run(self, names, feeds)
+
+    monkeypatch.setattr(OpenVinoSession, "run", run_and_record)
+    assert pipeline.warm_up() > 0.0
+    side = clf.input_size_px
+    # the detector's one run (OpenVINO too), then the classifier at every batch size
+    classifier_runs = [b for b in batches if b[1:] == (3, side, side)]
+    assert [b[0] for b in classifier_runs] == list(range(1, pipeline.naming.max_objects + 1))
+
+
+def test_warm_up_leaves_onnxruntime_sessions_alone() -> None:
+    clf = Classifier(precision="float32")
+    clf.warm_up(5)  # nothing to prepare: returns at once, and the session still runs
+    assert clf.classify(np.zeros((40, 40, 3), np.uint8))
 
 
 def test_warm_up_changes_no_result(paper_frame) -> None:

@@ -17,6 +17,7 @@ import numpy as np
 from fallguard.errors import InputError
 from fallguard.models._image import check_rgb
 from fallguard.models._onnx import make_session
+from fallguard.models._openvino import OpenVinoSession
 from fallguard.models.labels import ImageNetClass, imagenet_classes
 from fallguard.models.paths import (
     DEFAULT_CLASSIFIER_PRECISION,
@@ -173,17 +174,18 @@ class Classifier:
         return probs
 
     def warm_up(self, max_batch: int) -> None:
-        """Run every batch size from 1 to `max_batch` once on blank input, in each session.
+        """Run every batch size from 1 to `max_batch` once on blank input in the OpenVINO
+        session (bfloat16 and mixed precision; nothing to do on onnxruntime alone).
 
         OpenVINO prepares its kernels for an input shape on the first inference of that
         shape: 35-50 ms per batch size on the 2-core Xeon of the README, paid in a frame
-        unless done here."""
+        unless done here (about 12 MB of memory per batch size). onnxruntime's first run
+        of a shape costs 3-8 ms more than the next: not worth the memory kept."""
+        if not isinstance(self.session, OpenVinoSession):
+            return
         s = self.input_size_px
-        sessions = [self.session] + ([self.check_session] if self.check_session else [])
         for n in range(1, max(1, int(max_batch)) + 1):
-            blank = np.zeros((n, 3, s, s), np.float32)
-            for session in sessions:
-                session.run(None, {self.input_name: blank})
+            self.session.run(None, {self.input_name: np.zeros((n, 3, s, s), np.float32)})
 
     def classify_batch(
         self, crops: Sequence[np.ndarray], top_k: int = DEFAULT_TOP_K

@@ -50,6 +50,7 @@ import numpy as np
 from fallguard.boxes import Box, box_areas, box_overlaps
 from fallguard.errors import InputError
 from fallguard.frame import CameraIntrinsics
+from fallguard.io.noisier import ExtraDepthNoise, add_depth_noise
 from fallguard.io.resample import Resampling, resample_frame, resampling
 from fallguard.vocab.categories import OTHER
 from fallguard.vocab.hazard import Hazard, Severity
@@ -531,6 +532,7 @@ def evaluate_set(
     depth_scale_m: float | None = None,
     rule: ScoringRule | None = None,
     resample_px: tuple[int, int] | None = None,
+    depth_noise: ExtraDepthNoise | None = None,
 ) -> list[FrameScore]:
     """Run ``pipeline`` (a :class:`fallguard.pipeline.Pipeline`) on every annotated frame
     of one folder and score it.
@@ -538,6 +540,8 @@ def evaluate_set(
     ``depth_scale_m`` overrides the annotation's and the folder's depth scale.
     ``resample_px`` (width, height): every frame is first made the frame of that image
     mode of the same camera (`fallguard.io.resample`), and its annotation with it.
+    ``depth_noise``: then the error of a noisier depth camera is added to every frame
+    (`fallguard.io.noisier`).
 
     Raises
     ------
@@ -570,6 +574,8 @@ def evaluate_set(
             h, w = frame.color.shape[:2]
             annotation = resampled_annotation(annotation, resampling(w, h, *resample_px))
             frame = resample_frame(frame, *resample_px)
+        if depth_noise is not None:
+            frame = add_depth_noise(frame, depth_noise)
         result = pipeline.process(frame)
         score = score_frame(result.hazards, annotation, rule)
         score.floor = _floor_summary(result.floor)
@@ -586,6 +592,7 @@ def evaluate(
     depth_scale_m: float | None = None,
     rule: ScoringRule | None = None,
     resample_px: tuple[int, int] | None = None,
+    depth_noise: ExtraDepthNoise | None = None,
 ) -> dict[str, Any]:
     """Score the pipeline on annotated folders; JSON-ready per-frame scores and totals.
 
@@ -596,6 +603,7 @@ def evaluate(
     depth_scale_m : override of every set's depth scale (metres per unit).
     resample_px : (width, height) image mode every frame is resampled to (see
         `evaluate_set`); None: as recorded.
+    depth_noise : error added to every frame's depth (see `evaluate_set`); None: none.
 
     Returns
     -------
@@ -609,7 +617,7 @@ def evaluate(
     pipeline = Pipeline(config)
     out_sets, every = [], []
     for ann in sets:
-        scores = evaluate_set(ann, pipeline, depth_scale_m, rule, resample_px)
+        scores = evaluate_set(ann, pipeline, depth_scale_m, rule, resample_px, depth_noise)
         every.extend(scores)
         out_sets.append(
             {
@@ -622,6 +630,8 @@ def evaluate(
     out: dict[str, Any] = {"rule": asdict(rule), "sets": out_sets, "total": summarize(every)}
     if resample_px is not None:
         out["resampled_to_px"] = list(resample_px)
+    if depth_noise is not None:
+        out["extra_depth_noise"] = asdict(depth_noise)
     return out
 
 
@@ -702,6 +712,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="WxH",
         help="score every frame resampled to this image mode of its camera (e.g. 848x480)",
     )
+    parser.add_argument(
+        "--add-depth-noise",
+        type=float,
+        metavar="K",
+        help="add a stereo-like depth error of sigma K * z^2 (K per metre; 0.002 is about a "
+        "D415's own) to every frame: the depth path on a noisier camera",
+    )
+    parser.add_argument(
+        "--noise-window",
+        type=int,
+        default=ExtraDepthNoise.window_px,
+        metavar="PX",
+        help="box window (pixels) over which the added error is correlated (default 7)",
+    )
+    parser.add_argument(
+        "--noise-seed", type=int, default=0, help="seed of the added error (default 0)"
+    )
     parser.add_argument("--json", type=Path, metavar="OUT", help="also write the figures here")
 
 
@@ -721,7 +748,12 @@ def run(args: argparse.Namespace) -> int:
         if not folder.exists():
             raise InputError(folder, "no such folder")
     config = PipelineConfig.from_file(args.config) if args.config else PipelineConfig()
-    report = evaluate(folders, config, args.depth_scale, resample_px=args.resample)
+    noise = None
+    if args.add_depth_noise is not None:
+        noise = ExtraDepthNoise(args.add_depth_noise, args.noise_window, args.noise_seed)
+    report = evaluate(
+        folders, config, args.depth_scale, resample_px=args.resample, depth_noise=noise
+    )
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(report, indent=1, default=float) + "\n")

@@ -118,7 +118,8 @@ def _cup(bottom_m: float) -> FusedObject:
     ("support_not_floor", "bottom_m", "severity", "rule"),
     [
         (True, float("nan"), Severity.NONE, "height"),  # on the table that is not the floor
-        (False, float("nan"), Severity.HIGH, "category"),  # no floor at all: unknown
+        # no floor at all: maybe on a table, so at most [severity] height_unknown
+        (False, float("nan"), Severity.MODERATE, "category"),
         (True, 0.0, Severity.HIGH, "category"),  # a known height decides
     ],
 )

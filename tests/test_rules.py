@@ -85,6 +85,7 @@ person_maybe_lying = "high"
 furniture_mid_room = "moderate"
 furniture_no_map = "moderate"
 default = "high"
+height_unknown = "moderate"
 [severity.by_category]
 animal = "moderate"
 """
@@ -119,6 +120,31 @@ def test_object_on_a_table_is_discarded() -> None:
     assert reason == "bottom 0.72 m above the floor (> 0.15): on a table or shelf"
     # just below the threshold it stays
     assert judge(_obj(bottom=0.14), CFG, MAP)[0] is Severity.HIGH
+
+
+def test_a_thing_of_unknown_height_is_at_most_moderate(tmp_path: Path) -> None:
+    no_floor = RuleContext(None, has_pose=False, has_floor=False, image_height_px=480)
+    sev, reason, rule = judge(
+        _obj(world=None, bottom=float("nan"), top=float("nan")), CFG, no_floor
+    )
+    assert sev is Severity.MODERATE and rule == "category"
+    assert reason == (
+        "book/paper object (height above the floor unknown: maybe on a table, so moderate)"
+    )
+    # an animal is moderate anyway: nothing is capped
+    cat = _obj("cat", "animal", world=None, bottom=float("nan"), size=(0.45, 0.25, 0.3))
+    assert judge(cat, CFG, no_floor) == (
+        Severity.MODERATE,
+        "animal (height above the floor unknown: maybe on a table): it moves",
+        "category",
+    )
+    # the cap is a rule-file setting
+    rules = tmp_path / "rules.toml"
+    rules.write_text('[severity]\nheight_unknown = "high"\n')
+    thing = _obj(world=None, bottom=float("nan"), top=float("nan"))
+    assert judge(thing, RulesConfig.from_file(rules), no_floor)[0] is Severity.HIGH
+    # with a floor the same thing is high
+    assert judge(_obj(world=None), CFG, no_floor)[0] is Severity.HIGH
 
 
 def test_object_on_occupied_cells_is_a_fixed_part() -> None:

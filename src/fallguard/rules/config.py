@@ -76,7 +76,11 @@ verdict and its reason (every object, kept or ruled out, carries one):
    room: severity ``[severity] furniture_mid_room``. Without a map the wall test cannot
    be made: severity ``[severity] furniture_no_map``, and a warning says so.
 8. category: severity ``[severity.by_category]`` for the object's ontology category,
-   else ``[severity] default`` ("other things on the floor").
+   else ``[severity] default`` ("other things on the floor"). A thing whose height above
+   the floor is unknown (depth in view but no floor plane, nor a pose or camera height
+   that places the floor) may stand on a table as well as on the floor: its severity is
+   at most ``[severity] height_unknown`` (moderate: the robot is told, not stopped, for
+   what the rules could not place).
 
 Severities: "none" (ruled out), "moderate" (finish the task, tell the user later),
 "high" (stop and warn now), "critical" (a fall has happened).
@@ -266,6 +270,11 @@ class SeverityRules:
         Furniture when there is no map to tell where the walls are.
     default : Severity
         Other things on the floor.
+    height_unknown : Severity
+        The most a thing of unknown height above the floor can be (no floor plane, pose
+        or camera height: it may be on a table). On the TUM office frame with four times
+        a stereo camera's noise added, where no floor plane is found, 9 things on the
+        desk would otherwise be ``high``.
     by_category : dict of category to Severity
         Severity of things on the floor of these ontology categories. Animals move: they
         are a moderate risk (the robot tells the user later). A file's entries replace
@@ -279,6 +288,7 @@ class SeverityRules:
     furniture_mid_room: Severity = Severity.MODERATE
     furniture_no_map: Severity = Severity.MODERATE
     default: Severity = Severity.HIGH
+    height_unknown: Severity = Severity.MODERATE
     by_category: dict[str, Severity] = field(
         default_factory=lambda: {"animal": Severity.MODERATE},
         metadata=keyed_by("category", CATEGORIES),
@@ -352,6 +362,7 @@ class RulesConfig:
     furniture_mid_room = _InSection[Severity]("severity")
     furniture_no_map = _InSection[Severity]("severity")
     default = _InSection[Severity]("severity")
+    height_unknown = _InSection[Severity]("severity")
     by_category = _InSection[dict[str, Severity]]("severity")
 
     @classmethod

@@ -432,8 +432,13 @@ def _furniture(
 
 def _by_category(category: str, bottom_m: float, cfg: RulesConfig) -> Verdict:
     """The category's severity for what is left on the floor."""
-    where = "on the floor" if math.isfinite(bottom_m) else "(height above the floor unknown)"
     sev = cfg.by_category.get(category, cfg.default)
+    where = "on the floor"
+    if not math.isfinite(bottom_m):
+        where = "(height above the floor unknown: maybe on a table)"
+        if sev.rank > cfg.height_unknown.rank:
+            sev = cfg.height_unknown
+            where = f"(height above the floor unknown: maybe on a table, so {sev.value})"
     if category == "animal":
         return sev, f"animal {where}: it moves", "category"
     return sev, f"{category} object {where}", "category"

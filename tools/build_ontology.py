@@ -289,6 +289,7 @@ COCO_ALIASES: dict[str, str] = {
 # wnid or COCO name -> (category, why). Only where the hierarchy is wrong for our purpose.
 _CABLE_LIKE = "what an ImageNet classifier calls a cable lying on the floor"
 _GENERIC_DEVICE = "electric device filed under the generic 'device' synset"
+_FIXTURE = "a fixed appliance or fixture of the home: it stands like furniture, by a wall"
 OVERRIDES: dict[str, tuple[str, str]] = {
     "n03710637": ("clothing/textile", "maillot (tights) is hosiery, filed under footwear"),
     "n07248320": ("book/paper", "book jacket: in a home image it is a book"),
@@ -325,6 +326,20 @@ OVERRIDES: dict[str, tuple[str, str]] = {
     "remote": ("cable/electronics", _GENERIC_DEVICE),
     "keyboard": ("cable/electronics", _GENERIC_DEVICE),
     "hair drier": ("cable/electronics", _GENERIC_DEVICE),
+    # Fixtures and large appliances: the furniture rules (by a wall: normal; mid-room or
+    # without a map: moderate), not "a thing on the floor" (high). A smaller object cannot
+    # take these labels (furniture's minimum size, `[naming] min_size_m`).
+    "refrigerator": ("furniture", _FIXTURE),
+    "oven": ("furniture", _FIXTURE),
+    "sink": ("furniture", _FIXTURE),
+    "toilet": ("furniture", _FIXTURE),
+    "n04070727": ("furniture", _FIXTURE),  # refrigerator
+    "n03207941": ("furniture", _FIXTURE),  # dishwasher
+    "n04554684": ("furniture", _FIXTURE),  # washer
+    "n04330267": ("furniture", _FIXTURE),  # stove
+    "n02808440": ("furniture", _FIXTURE),  # bathtub
+    "n04553703": ("furniture", _FIXTURE),  # washbasin
+    "n04040759": ("furniture", _FIXTURE),  # radiator
 }
 
 

@@ -6,6 +6,9 @@ Both bundled graphs compute at other input sizes once their few fixed sizes are 
   sizes as constants (13, 26, 52 cells); scaled by S / 416, the network runs at any S that
   is a multiple of 32 (its reshapes flatten with -1). The decoding takes each level's
   grid from the output shapes.
+- NanoDet fitted to the image's aspect (``--fitted-pad``): the same scale as the square
+  416 letterbox, but only as much padding as the rounding to 32 needs (and at least the
+  given rows): a 640x480 frame runs at 320 x 416, a quarter fewer cells.
 - EfficientNet-Lite0 (224): only the input's spatial dims are fixed. Its "same" paddings
   are constants computed for 224, and for every even size they are the same (k - 1 at
   stride 1, k - 2 at stride 2), so at multiples of 32 the graph is the network at S.
@@ -20,6 +23,7 @@ detector frame and of a batch of ``max_objects`` crops, variants interleaved.
 Run from the repository root::
 
     .venv/bin/python tools/measure_input_sizes.py [--detector 320 384] [--classifier 160 192]
+        [--fitted-pad 0 40]
 """
 
 from __future__ import annotations
@@ -61,22 +65,58 @@ THREADS = 2  # as the pipeline loads its models
 TIMED_RUNS = 15
 
 
-def nanodet_at(size_px: int, folder: Path) -> Path:
-    """The bundled NanoDet graph at ``size_px`` input (module doc), written in `folder`."""
+def nanodet_at(size_px: int, folder: Path, width_px: int | None = None) -> Path:
+    """The bundled NanoDet graph at a ``size_px`` x ``width_px`` input (default square;
+    both multiples of 32, module doc), written in `folder`."""
+    hw_px = (size_px, width_px or size_px)
     model = onnx.load(str(models_dir() / "nanodet.onnx"))
     for init in model.graph.initializer:
         if RESIZE_SIZES in init.name:
             hw = numpy_helper.to_array(init)
-            scaled = (hw * size_px // NANODET_INPUT_PX).astype(hw.dtype)
+            scaled = (hw * np.array(hw_px) // NANODET_INPUT_PX).astype(hw.dtype)
             init.CopyFrom(numpy_helper.from_array(scaled, init.name))
-    for axis in (2, 3):
-        model.graph.input[0].type.tensor_type.shape.dim[axis].dim_value = size_px
+    for axis, n in zip((2, 3), hw_px, strict=True):
+        model.graph.input[0].type.tensor_type.shape.dim[axis].dim_value = n
     for out in model.graph.output:  # cells per level follow the size
         del out.type.tensor_type.shape.dim[:]
     del model.graph.value_info[:]  # shapes inferred for 416
-    path = folder / f"nanodet_{size_px}.onnx"
+    path = folder / f"nanodet_{hw_px[0]}x{hw_px[1]}.onnx"
     onnx.save(model, str(path))
     return path
+
+
+def fitted_input_hw(image_hw: tuple[int, int], pad_px: int) -> tuple[int, int]:
+    """The NanoDet input that holds `image_hw` letterboxed at the 416 input's scale with at
+    least `pad_px` rows or columns of padding in all, each side a multiple of 32 (at most
+    416): 640x480 -> 320 x 416 with no extra padding (the square pads 104 rows)."""
+    scale = NANODET_INPUT_PX / max(image_hw)
+    return tuple(  # type: ignore[return-value]
+        min(NANODET_INPUT_PX, -(-(round(n * scale) + pad_px) // 32) * 32) for n in image_hw
+    )
+
+
+class FittedDetector:
+    """NanoDet whose input follows each image's aspect (`fitted_input_hw`): the bundled
+    decoding on a graph per input shape, made on first use."""
+
+    def __init__(self, folder: Path, score_threshold: float, pad_px: int) -> None:
+        self.folder, self.pad_px = folder, pad_px
+        self.det = load_detector("nanodet", score_threshold=score_threshold)
+        assert isinstance(self.det, NanoDetDetector)
+        self.square_levels = list(self.det._levels)
+        self.variants: dict[tuple[int, int], Any] = {}
+
+    def detect(self, rgb: np.ndarray) -> Any:
+        hw = fitted_input_hw(rgb.shape[:2], self.pad_px)
+        if hw not in self.variants:
+            path = nanodet_at(hw[0], self.folder, hw[1])
+            self.variants[hw] = make_session(path, THREADS, allow_spinning=False)
+        self.det.session, self.det.input_hw = self.variants[hw], hw
+        # the square graph's levels in order of stride (8, 16, 32); rows run along x
+        self.det._levels = [
+            (c, r, stride, hw[1] // int(stride)) for c, r, stride, _ in self.square_levels
+        ]
+        return self.det.detect(rgb)
 
 
 def classifier_at(size_px: int, folder: Path) -> Path:
@@ -124,6 +164,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--detector", type=int, nargs="*", default=[320, 352, 384])
     parser.add_argument("--classifier", type=int, nargs="*", default=[128, 160, 192])
+    parser.add_argument(
+        "--fitted-pad",
+        type=int,
+        nargs="*",
+        default=[0, 40, 72],
+        help="NanoDet inputs fitted to each image's aspect, with this padding at least",
+    )
     args = parser.parse_args()
     cfg = PipelineConfig()
     images = agreement_images()
@@ -164,6 +211,17 @@ def main() -> None:
                     "passes": a.f1 >= DETECTOR_MIN_F1,
                     "cpu_ms": round(times[str(s)], 1),
                     "reference_cpu_ms": round(times[str(NANODET_INPUT_PX)], 1),
+                }
+            )
+        for pad in args.fitted_pad:
+            fitted = FittedDetector(Path(tmp), cfg.detector_score_threshold, pad)
+            a = detector_agreement(ref_det, fitted, images)
+            rows.append(
+                {
+                    "what": f"NanoDet fitted to the aspect (>= {pad} px padding) vs square",
+                    "inputs": sorted(fitted.variants),
+                    "f1": round(a.f1, 3),
+                    "passes": a.f1 >= DETECTOR_MIN_F1,
                 }
             )
         ref_clf = Classifier(intra_op_threads=THREADS, allow_spinning=False)

@@ -103,6 +103,31 @@ def test_a_known_wall_is_found_where_it_is(
     assert wall.residual_m < 0.01
 
 
+@pytest.mark.parametrize(
+    ("width_m", "found"),
+    [(4.0, True), (0.5, False)],  # a wall's foot; a box's front
+)
+def test_a_wall_foot_along_the_top_edge_is_a_surface_cut_by_the_view(
+    width_m: float, found: bool
+) -> None:
+    # Pitched 40 deg down from 1 m (TIAGo-like), the view's top edge meets a wall 3 m
+    # ahead 0.17 m above the floor: only its foot is in view, under min_height_m.
+    frame, _ = render([box((3.05, 0.0), (0.1, width_m, 1.5))], height_m=1.0, pitch_deg=40.0)
+    walls = _search(frame)
+    if not found:  # narrower than cut_min_length_m: could be a thing on the floor
+        assert walls == []
+        return
+    (wall,) = walls
+    assert wall.cut_by_view
+    assert 0.05 <= wall.top_height_m - wall.bottom_height_m < WallConfig().min_height_m
+    assert wall.length_m > 2.0
+    foot_camera = _to_camera(frame, np.array([[3.0, 0.0, 0.0]]))
+    assert abs(float(wall.distance_m(foot_camera)[0])) < 0.01
+    # The same strip is no surface when the view goes on above it.
+    assert _search(frame, WallConfig(top_edge_px=-1.0)) == []
+    _assert_same(walls, _reference(frame, _floor(frame)))
+
+
 def test_a_corner_gives_both_walls_longest_first() -> None:
     frame = _scene("corner")
     walls = _search(frame)
@@ -155,14 +180,17 @@ def _floor_of(frame: Frame) -> FloorPlane:
 
 @pytest.mark.parametrize("i", [0, 20, 44])
 def test_simulated_paper_scene_frames_equal_the_reference(i: int) -> None:
-    """Frames of the bench's moving-camera paper scene (frames 20 and 44 hold one and two
-    surfaces: the sofa's and the cabinet's fronts), with the true floor of the render."""
+    """Frames of the bench's moving-camera paper scene, with the true floor of the render:
+    the sofa's front along the image's top edge in each (a surface cut by the view), and
+    in frames 20 and 44 the cabinet's front or both cabinets' too."""
     frame = _moving_paper_scene(i)
     floor = _floor(frame)
     assert frame.depth_m is not None
     got = find_vertical_surfaces(frame.depth_m, frame.intrinsics, floor)
     _assert_same(got, _reference(frame, floor))
-    assert len(got) == {0: 0, 20: 1, 44: 2}[i]
+    assert len(got) == {0: 1, 20: 2, 44: 3}[i]
+    assert all(w.cut_by_view for w in got)  # the cabinets run off the view too
+    assert got[0].top_height_m - got[0].bottom_height_m < WallConfig().min_height_m
 
 
 @pytest.mark.shared

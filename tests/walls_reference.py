@@ -40,7 +40,7 @@ def reference_vertical_surfaces(
     z = depth[ys, xs]
     ok = np.isfinite(z) & (z > 0)
     pts = backproject_pixels(xs[ok], ys[ok], z[ok], intrinsics)
-    cand = _Candidates.of(pts, floor, cfg, dcfg)
+    cand = _Candidates.of(pts, ys[ok], floor, cfg, dcfg)
     xy, height, tol = cand.xy_m, cand.height_m, cand.tol_m
     rng = np.random.default_rng(cfg.seed)
     out: list[VerticalSurface] = []
@@ -66,10 +66,15 @@ def reference_vertical_surfaces(
         lo, hi, run = _longest_run((xy[members] - centre) @ direction, cfg.max_gap_m)
         members = members[run]
         bottom, top = (float(v) for v in np.percentile(height[members], [2, 98]))
-        if hi - lo < cfg.min_length_m or top - bottom < cfg.min_height_m:
+        # A surface running off the image's top edge may be lower, if long.
+        cut = bool(cand.row_px[members].min() <= cfg.top_edge_px)
+        tall = top - bottom >= cfg.min_height_m or (
+            cut and top - bottom >= cfg.cut_min_height_m and hi - lo >= cfg.cut_min_length_m
+        )
+        if hi - lo < cfg.min_length_m or not tall:
             continue
         if bottom > cfg.max_foot_height_m:
             continue
-        out.append(cand.surface(floor, centre, direction, members, (lo, hi, bottom, top)))
+        out.append(cand.surface(floor, centre, direction, members, (lo, hi, bottom, top), cut))
     out.sort(key=lambda s: -s.length_m)
     return out

@@ -7,7 +7,11 @@ there by RANSAC (two points per hypothesis from a seeded generator, all hypothes
 in one numpy pass over blocks of them). A line is a surface when its inliers (within
 ``inlier_k_sigma`` depth-noise sigmas plus ``inlier_min_m`` of it) form one contiguous run
 at least ``min_length_m`` long along it and ``min_height_m`` tall above the floor; its
-inliers are removed and the next one is sought, up to ``max_surfaces``. The search stops
+inliers are removed and the next one is sought, up to ``max_surfaces``. A surface that
+runs off the image's top edge is taller than it is seen: a camera pitched to the floor
+sees the far wall's foot as a strip along the top of the image. It is a surface when it
+is ``cut_min_height_m`` tall and ``cut_min_length_m`` long (longer than the things on a
+floor). The search stops
 as soon as the points left cannot hold a surface (too few, too little height span, no foot,
 too short an extent), which changes no result.
 
@@ -59,6 +63,16 @@ class WallConfig:
     min_length_m : float
         Least horizontal length of a surface: a door jamb's face (0.1-0.2 m) is not a
         wall, it is judged as a tall thin structure by the rules.
+    top_edge_px : float
+        A surface whose inliers reach this close to the image's top edge (pixels) runs
+        off the view: its top is where the view ends.
+    cut_min_height_m, cut_min_length_m : float
+        Such a surface's least height span and length: a wall's foot seen in two rows of
+        the sampling grid (a camera 1 m up, pitched 40 deg down, sees a wall 3 m ahead up
+        to 0.17 m, in samples 0.09-0.14 m above the floor), and longer than a trip hazard
+        is wide (shoes, books, boxes and toys are under 0.6 m; a thing as long as a wall's
+        foot in view is furniture or structure).
+
     inlier_k_sigma, inlier_min_m : float
         A point is on a line within ``k * sigma_z(z) + inlier_min_m`` (a cabinet front's
         handles and a skirting board stand out 1-2 cm).
@@ -83,6 +97,9 @@ class WallConfig:
     max_height_m: float = 2.5
     max_range_m: float = 4.5
     min_length_m: float = 0.4
+    top_edge_px: float = 8.0
+    cut_min_height_m: float = 0.05
+    cut_min_length_m: float = 0.8
     inlier_k_sigma: float = 3.0
     inlier_min_m: float = 0.02
     max_gap_m: float = 0.25
@@ -111,6 +128,8 @@ class VerticalSurface:
         Robust spread (1.4826 MAD) of the inliers' distances to the plane.
     n_points : int
         Sampled points on it.
+    cut_by_view : bool
+        Its inliers reach the image's top edge: ``top_height_m`` is where the view ends.
     """
 
     origin_camera_m: np.ndarray
@@ -122,6 +141,7 @@ class VerticalSurface:
     top_height_m: float
     residual_m: float
     n_points: int
+    cut_by_view: bool = False
 
     @property
     def length_m(self) -> float:
@@ -141,15 +161,16 @@ class VerticalSurface:
         return d_m
 
 
-def _sample(depth_m: np.ndarray, intr: CameraIntrinsics, n: int) -> np.ndarray:
-    """Camera points (M, 3) of the valid depth on an even grid of about ``n`` pixels."""
+def _sample(depth_m: np.ndarray, intr: CameraIntrinsics, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Camera points (M, 3) of the valid depth on an even grid of about ``n`` pixels, and
+    their pixel rows (M,)."""
     h, w = depth_m.shape
     stride = max(1, round(float(np.sqrt(h * w / max(n, 1)))))
     ys, xs = np.mgrid[stride // 2 : h : stride, stride // 2 : w : stride]
     # Sampled before the float64 cast: only the grid's pixels are converted.
     z = np.asarray(depth_m[stride // 2 :: stride, stride // 2 :: stride], dtype=np.float64)
     ok = np.isfinite(z) & (z > 0)
-    return backproject_pixels(xs[ok], ys[ok], z[ok], intr)
+    return backproject_pixels(xs[ok], ys[ok], z[ok], intr), ys[ok]
 
 
 def _longest_run(along: np.ndarray, max_gap_m: float) -> tuple[float, float, np.ndarray]:
@@ -227,19 +248,25 @@ def _inlier_counts(
     return counts
 
 
-def _can_hold_surface(xy: np.ndarray, height_m: np.ndarray, cfg: WallConfig) -> bool:
+def _can_hold_surface(
+    xy: np.ndarray, height_m: np.ndarray, row_px: np.ndarray, cfg: WallConfig
+) -> bool:
     """Whether the points still sought, ``xy`` (M, 2) on the floor plane with their
-    ``height_m`` (M,), can hold one more surface.
+    ``height_m`` and pixel rows ``row_px`` (M,), can hold one more surface.
 
     Necessary conditions only (a surface is a subset of them): enough points, a height
-    span of ``min_height_m`` with a point low enough to be a foot, and a bounding box
-    whose diagonal reaches ``min_length_m``. When one fails no later line can be kept,
-    so the search stops there without changing its result.
+    span of ``min_height_m`` (``cut_min_height_m`` when some point is at the image's top
+    edge) with a point low enough to be a foot, and a bounding box whose diagonal reaches
+    ``min_length_m``. When one fails no later line can be kept, so the search stops there
+    without changing its result.
     """
     if len(xy) < cfg.min_inliers:
         return False
     low = float(height_m.min())
-    if low > cfg.max_foot_height_m or float(height_m.max()) - low < cfg.min_height_m:
+    least_height_m = cfg.min_height_m
+    if len(row_px) and float(row_px.min()) <= cfg.top_edge_px:
+        least_height_m = min(least_height_m, cfg.cut_min_height_m)
+    if low > cfg.max_foot_height_m or float(height_m.max()) - low < least_height_m:
         return False
     span = xy.max(0) - xy.min(0)
     return float(np.hypot(span[0], span[1])) >= cfg.min_length_m
@@ -284,6 +311,8 @@ class _Candidates:
         Heights above the floor.
     tol_m : ndarray, shape (M,), float64
         Each point's inlier distance (its depth's noise).
+    row_px : ndarray, shape (M,), int
+        Each point's pixel row.
     e1, e2 : ndarray, shape (3,), float64
         The floor plane's basis in the camera frame.
     """
@@ -291,14 +320,21 @@ class _Candidates:
     xy_m: np.ndarray
     height_m: np.ndarray
     tol_m: np.ndarray
+    row_px: np.ndarray
     e1: np.ndarray
     e2: np.ndarray
 
     @classmethod
     def of(
-        cls, pts: np.ndarray, floor: FloorPlane, cfg: WallConfig, dcfg: DepthConfig
+        cls,
+        pts: np.ndarray,
+        rows_px: np.ndarray,
+        floor: FloorPlane,
+        cfg: WallConfig,
+        dcfg: DepthConfig,
     ) -> _Candidates:
-        """Of camera points ``pts`` (N, 3): those within the height and range limits."""
+        """Of camera points ``pts`` (N, 3) at pixel rows ``rows_px`` (N,): those within
+        the height and range limits."""
         n = np.asarray(floor.normal_camera, dtype=np.float64)
         height = pts @ n + floor.offset_camera_m
         keep = (height >= cfg.min_candidate_height_m) & (height <= cfg.max_height_m)
@@ -307,7 +343,7 @@ class _Candidates:
         e1, e2 = floor_basis(n)
         xy = np.stack([pts @ e1, pts @ e2], axis=1)
         tol = cfg.inlier_k_sigma * dcfg.sigma_z_m(pts[:, 2]) + cfg.inlier_min_m
-        return cls(xy, height, tol, e1, e2)
+        return cls(xy, height, tol, rows_px[keep], e1, e2)
 
     def surface(
         self,
@@ -316,6 +352,7 @@ class _Candidates:
         direction: np.ndarray,
         members: np.ndarray,
         extent_m: tuple[float, float, float, float],
+        cut_by_view: bool = False,
     ) -> VerticalSurface:
         """The surface of the line through ``centre`` (2,) along the unit ``direction``
         (2,) held by the points ``members`` (indices), with ``extent_m`` = (start, end,
@@ -338,6 +375,7 @@ class _Candidates:
             top_height_m=top,
             residual_m=float(1.4826 * np.median(np.abs(resid - np.median(resid)))),
             n_points=len(members),
+            cut_by_view=cut_by_view,
         )
 
 
@@ -366,9 +404,8 @@ def find_vertical_surfaces(
     dcfg = depth_config or DepthConfig()
     if not cfg.enabled or not floor.found:
         return []
-    cand = _Candidates.of(
-        _sample(np.asarray(depth_m), intrinsics, cfg.sample_points), floor, cfg, dcfg
-    )
+    pts, rows = _sample(np.asarray(depth_m), intrinsics, cfg.sample_points)
+    cand = _Candidates.of(pts, rows, floor, cfg, dcfg)
     xy, height, tol = cand.xy_m, cand.height_m, cand.tol_m
     rng = np.random.default_rng(cfg.seed)
     out: list[VerticalSurface] = []
@@ -376,7 +413,8 @@ def find_vertical_surfaces(
     for _ in range(cfg.max_attempts):
         idx = np.flatnonzero(alive)
         pxy, ptol = xy[idx], tol[idx]
-        if len(out) >= cfg.max_surfaces or not _can_hold_surface(pxy, height[idx], cfg):
+        full = len(out) >= cfg.max_surfaces
+        if full or not _can_hold_surface(pxy, height[idx], cand.row_px[idx], cfg):
             break
         lines = _hypotheses(rng, pxy, cfg)
         if lines is None:
@@ -401,8 +439,14 @@ def find_vertical_surfaces(
         members = members[run]
         hs = height[members]
         bottom, top = _percentiles(hs, (2.0, 98.0))
-        if top - bottom < cfg.min_height_m or bottom > cfg.max_foot_height_m:
+        if bottom > cfg.max_foot_height_m:
             continue
-        out.append(cand.surface(floor, centre, direction, members, (lo, hi, bottom, top)))
+        cut = bool(cand.row_px[members].min() <= cfg.top_edge_px)
+        # Lower than min_height_m: only a surface running off the top of the view.
+        low_cut = cut and top - bottom >= cfg.cut_min_height_m and hi - lo >= cfg.cut_min_length_m
+        if top - bottom < cfg.min_height_m and not low_cut:
+            continue
+        extent = (lo, hi, bottom, top)
+        out.append(cand.surface(floor, centre, direction, members, extent, cut))
     out.sort(key=lambda s: -s.length_m)
     return out

@@ -160,13 +160,14 @@ def test_pipeline_sequence_classifies_each_thing_twice_then_reuses_its_labels() 
     counting = _Counting(pipeline.classifier)
     pipeline.classifier = counting
     cache = NameCache(pipeline.config.naming)
-    crops, reused = [], []
+    crops, reused, named = [], [], []
     for k, frame in enumerate(frames):
         before = counting.crops
         result = pipeline.process(frame, names=cache)
         crops.append(counting.crops - before)
         pieces = result.names_from_things()
         reused.append(len(pieces))
+        named.append(sum(bool(d.labels) for o in result.objects for d in o.depth))
         for piece in pieces:
             assert piece.labels == cache.things[piece.from_thing].labels
         if k < 2:  # nothing confirmed yet: as a single frame
@@ -177,9 +178,14 @@ def test_pipeline_sequence_classifies_each_thing_twice_then_reuses_its_labels() 
     limit = pipeline.config.naming.max_objects
     # Of the depth pieces the 5 nearest are named, as in a single frame: classified in
     # frames 0-1 (confirmation), their labels reused from then on; a piece whose two first
-    # names differed (depth noise moves the measured size) is classified once more.
+    # names differed (depth noise moves the measured size) is classified once more. (In
+    # frame 3 the camera has moved and the pieces on the sofa's and a cabinet's fronts
+    # along the view's top edge are part of a wall, not named: 4 are left.)
     assert crops[:2] == [limit, limit]
-    assert all(c + r == limit for c, r in zip(crops[2:], reused[2:], strict=True))
+    assert all(
+        c + r == n <= limit for c, r, n in zip(crops[2:], reused[2:], named[2:], strict=True)
+    )
+    assert min(named) >= limit - 1
     assert sum(crops[2:]) <= 1 and crops[3:] == [0, 0, 0]
     tagged = [h.evidence.name_from_thing for h in result.hazards]
     assert sum(t is not None for t in tagged) >= 5

@@ -7,11 +7,12 @@ import pytest
 
 from fallguard.bench._sequence import _moving
 from fallguard.depth.types import DepthObject
+from fallguard.depth.walls import WallConfig
 from fallguard.eval.hazards import map_from_truth
 from fallguard.naming.cache import NameCache
 from fallguard.naming.cleared import PoseMemory
 from fallguard.person.find import candidate_position_world_m
-from fallguard.pipeline import Pipeline
+from fallguard.pipeline import Pipeline, PipelineConfig
 from fallguard.sim import NoiseModel, paper_scene, person_scene, render
 from fallguard.vocab.hazard import Severity
 
@@ -84,7 +85,10 @@ class _CountingPose:
 
 @pytest.fixture
 def counted() -> tuple[Pipeline, _CountingPose]:
-    pipeline = Pipeline()
+    # The paper scene's sofa is the furniture these tests need as a person-like candidate:
+    # its front along the view's top edge must not be taken for a wall's foot (which rules
+    # it out before the person stage).
+    pipeline = Pipeline(PipelineConfig(walls=WallConfig(top_edge_px=-1.0)))
     pose = _CountingPose(pipeline.pose)
     pipeline.pose = pose  # type: ignore[assignment]
     return pipeline, pose

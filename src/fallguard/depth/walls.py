@@ -254,22 +254,25 @@ def _can_hold_surface(
     """Whether the points still sought, ``xy`` (M, 2) on the floor plane with their
     ``height_m`` and pixel rows ``row_px`` (M,), can hold one more surface.
 
-    Necessary conditions only (a surface is a subset of them): enough points, a height
-    span of ``min_height_m`` (``cut_min_height_m`` when some point is at the image's top
-    edge) with a point low enough to be a foot, and a bounding box whose diagonal reaches
-    ``min_length_m``. When one fails no later line can be kept, so the search stops there
-    without changing its result.
+    Necessary conditions only (a surface is a subset of them): enough points with one
+    low enough to be a foot, and either a height span of ``min_height_m`` and a bounding
+    box whose diagonal reaches ``min_length_m``, or (a surface cut by the view) a point at
+    the image's top edge, a span of ``cut_min_height_m`` and a diagonal of
+    ``cut_min_length_m``. When they fail no later line can be kept, so the search stops
+    there without changing its result.
     """
     if len(xy) < cfg.min_inliers:
         return False
     low = float(height_m.min())
-    least_height_m = cfg.min_height_m
-    if len(row_px) and float(row_px.min()) <= cfg.top_edge_px:
-        least_height_m = min(least_height_m, cfg.cut_min_height_m)
-    if low > cfg.max_foot_height_m or float(height_m.max()) - low < least_height_m:
+    if low > cfg.max_foot_height_m:
         return False
+    rise = float(height_m.max()) - low
     span = xy.max(0) - xy.min(0)
-    return float(np.hypot(span[0], span[1])) >= cfg.min_length_m
+    diagonal = float(np.hypot(span[0], span[1]))
+    if rise >= cfg.min_height_m and diagonal >= cfg.min_length_m:
+        return True
+    at_top = len(row_px) > 0 and float(row_px.min()) <= cfg.top_edge_px
+    return at_top and rise >= cfg.cut_min_height_m and diagonal >= cfg.cut_min_length_m
 
 
 def _percentiles(values: np.ndarray, q_percent: tuple[float, ...]) -> list[float]:

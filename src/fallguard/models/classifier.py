@@ -178,9 +178,10 @@ class Classifier:
         session (bfloat16 and mixed precision; nothing to do on onnxruntime alone).
 
         OpenVINO prepares its kernels for an input shape on the first inference of that
-        shape: 35-50 ms per batch size on the 2-core Xeon of the README, paid in a frame
-        unless done here (about 12 MB of memory per batch size). onnxruntime's first run
-        of a shape costs 3-8 ms more than the next: not worth the memory kept."""
+        shape: 28-45 ms more than later runs, per batch size, on the 2-core Xeon of the
+        README, paid in a frame unless done here (about 12 MB of memory per batch size).
+        onnxruntime's first run of a shape costs 3-8 ms more than the next: not worth the
+        memory kept."""
         if not isinstance(self.session, OpenVinoSession):
             return
         s = self.input_size_px

@@ -65,3 +65,28 @@ def test_warm_up_without_classifier_or_person_stage(paper_frame) -> None:
     pipeline = Pipeline(PipelineConfig(classifier="none", find_people=False))
     assert pipeline.warm_up() > 0.0
     assert pipeline.process(paper_frame).hazards
+
+
+@pytest.mark.parametrize(("n_frames", "warmed"), [(1, 0), (2, 1)])
+def test_run_warms_up_for_a_sequence_only(tmp_path, monkeypatch, n_frames: int, warmed: int):
+    # One frame pays only the set-up of the shapes it uses: warming every shape up front
+    # would cost it time and memory for nothing.
+    from fallguard.cli import main
+    from fallguard.sim import write_frame
+
+    calls = []
+    real_warm_up = Pipeline.warm_up
+
+    def counted(self: Pipeline) -> float:
+        calls.append(1)
+        return real_warm_up(self)
+
+    monkeypatch.setattr(Pipeline, "warm_up", counted)
+    folder = tmp_path / "frames"
+    for i in range(n_frames):
+        frame, _ = render(paper_scene(camera_x_m=0.05 * i), seed=10 + i)
+        write_frame(folder, f"f{i:03d}", frame)
+    out = tmp_path / "out"
+    assert main(["run", str(folder), "--out", str(out), "--quiet"]) == 0
+    assert len(calls) == warmed
+    assert len((out / "detections.jsonl").read_text().splitlines()) == n_frames

@@ -208,8 +208,6 @@ def run(args: argparse.Namespace) -> int:
     frame_count(args.max_frames)
     args.depth_scale = depth_scale(args.depth_scale)
     pipeline = Pipeline(_config(args))
-    if args.source is not None:
-        pipeline.warm_up()  # many frames: the first ones should not pay the models' set-up
     tune_process()  # the gc freeze covers the loaded models
 
     def frames() -> Iterator[tuple[Frame, list[str], int]]:
@@ -223,6 +221,8 @@ def run(args: argparse.Namespace) -> int:
         camera = camera_from_spec(args.camera) if args.camera else None
         source = open_source(args.source, camera=camera, depth_scale_m=args.depth_scale)
         n = len(source) if hasattr(source, "__len__") else 0
+        if n != 1:  # many frames (0: not known): the first should not pay the models' set-up
+            pipeline.warm_up()
         pose = None
         if args.pose:
             from fallguard.io.folder import read_pose_json

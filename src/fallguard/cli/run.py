@@ -348,10 +348,11 @@ def run(args: argparse.Namespace) -> int:
     store, start = prepare_out(out, db_path, args, store_key)
     hazard_map = HazardMap(tracking_config, store)
     pipeline = Pipeline(pipeline_config)
-    pipeline.warm_up()  # the first frames should not pay the models' set-up
+    total = len(source) if args.max_frames is None else min(len(source), args.max_frames)
+    if total > 1:  # one frame pays only its own shapes' set-up: no gain in all of them
+        pipeline.warm_up()
     tune_process()  # the gc freeze covers the loaded models
 
-    total = len(source) if args.max_frames is None else min(len(source), args.max_frames)
     t_start = time.perf_counter()
     views = open_views(args, pipeline.semantic_map)
     try:

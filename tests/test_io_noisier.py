@@ -91,3 +91,15 @@ def test_no_false_alarm_burst_with_twice_the_noise_of_a_d415(shared_data: Path) 
         for s in report["sets"]:
             assert s["total"]["false_per_frame"] <= 0.4, (window, s["name"])
         assert report["total"]["recall"] >= 0.85, window
+
+
+@pytest.mark.shared
+def test_no_floor_in_view_gives_no_high_hazard_on_the_desk(shared_data: Path) -> None:
+    # With 4x a stereo camera's error the TUM office frame has no floor plane (seed 2):
+    # the bottles and cups on its desk, of unknown height above the floor, are told
+    # about (moderate) but raise no alarm.
+    report = evaluate([shared_data / "tum"], depth_noise=ExtraDepthNoise(0.008, 7, seed=2))
+    (frame,) = report["sets"][0]["frames"]
+    assert not frame["floor"]["found"]
+    assert frame["false_alarms"] >= 5 and frame["false_high"] == 0
+    assert {v["severity"] for v in frame["verdicts"] if v["outcome"] == "false"} == {"moderate"}

@@ -92,6 +92,17 @@ def test_every_dog_and_cat_breed_and_every_animal_class_is_animal() -> None:
         ("sandal", "footwear"),
         ("a thing nobody knows", "other"),
         ("n99999999", "other"),
+        # Fixtures and large appliances stand like furniture (override): never "a thing
+        # on the floor" of high severity.
+        ("refrigerator", "furniture"),
+        ("oven", "furniture"),
+        ("sink", "furniture"),
+        ("toilet", "furniture"),
+        ("n04070727", "furniture"),  # refrigerator
+        ("n04554684", "furniture"),  # washer
+        ("n02808440", "furniture"),  # bathtub
+        ("n04040759", "furniture"),  # radiator
+        ("microwave", "cable/electronics"),  # small enough to be left on a floor
     ],
 )
 def test_spot_checks(label: str, category: str) -> None:

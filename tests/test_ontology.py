@@ -101,7 +101,7 @@ def test_every_dog_and_cat_breed_and_every_animal_class_is_animal() -> None:
         ("n04070727", "furniture"),  # refrigerator
         ("n04554684", "furniture"),  # washer
         ("n02808440", "furniture"),  # bathtub
-        ("n04040759", "furniture"),  # radiator
+        ("n04040759", "other"),  # radiator: part of a wall when on one
         ("microwave", "cable/electronics"),  # small enough to be left on a floor
     ],
 )

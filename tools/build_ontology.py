@@ -328,7 +328,8 @@ OVERRIDES: dict[str, tuple[str, str]] = {
     "hair drier": ("cable/electronics", _GENERIC_DEVICE),
     # Fixtures and large appliances: the furniture rules (by a wall: normal; mid-room or
     # without a map: moderate), not "a thing on the floor" (high). A smaller object cannot
-    # take these labels (furniture's minimum size, `[naming] min_size_m`).
+    # take these labels (furniture's minimum size, `[naming] min_size_m`). A radiator stays
+    # "other": a piece of wall the classifier calls one is ruled out as part of the wall.
     "refrigerator": ("furniture", _FIXTURE),
     "oven": ("furniture", _FIXTURE),
     "sink": ("furniture", _FIXTURE),
@@ -339,7 +340,6 @@ OVERRIDES: dict[str, tuple[str, str]] = {
     "n04330267": ("furniture", _FIXTURE),  # stove
     "n02808440": ("furniture", _FIXTURE),  # bathtub
     "n04553703": ("furniture", _FIXTURE),  # washbasin
-    "n04040759": ("furniture", _FIXTURE),  # radiator
 }
 
 

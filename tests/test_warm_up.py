@@ -67,14 +67,10 @@ def test_warm_up_without_classifier_or_person_stage(paper_frame) -> None:
     assert pipeline.process(paper_frame).hazards
 
 
-@pytest.mark.parametrize(("n_frames", "warmed"), [(1, 0), (2, 1)])
-def test_run_warms_up_for_a_sequence_only(tmp_path, monkeypatch, n_frames: int, warmed: int):
-    # One frame pays only the set-up of the shapes it uses: warming every shape up front
-    # would cost it time and memory for nothing.
-    from fallguard.cli import main
-    from fallguard.sim import write_frame
-
-    calls = []
+@pytest.fixture
+def warm_ups(monkeypatch) -> list[int]:
+    """The calls of ``Pipeline.warm_up`` from here on (each still warms up)."""
+    calls: list[int] = []
     real_warm_up = Pipeline.warm_up
 
     def counted(self: Pipeline) -> float:
@@ -82,11 +78,39 @@ def test_run_warms_up_for_a_sequence_only(tmp_path, monkeypatch, n_frames: int, 
         return real_warm_up(self)
 
     monkeypatch.setattr(Pipeline, "warm_up", counted)
+    return calls
+
+
+@pytest.mark.parametrize(("n_frames", "warmed"), [(1, 0), (2, 1)])
+def test_run_warms_up_for_a_sequence_only(tmp_path, warm_ups, n_frames: int, warmed: int):
+    # One frame pays only the set-up of the shapes it uses: warming every shape up front
+    # would cost it time and memory for nothing.
+    from fallguard.cli import main
+    from fallguard.sim import write_frame
+
     folder = tmp_path / "frames"
     for i in range(n_frames):
         frame, _ = render(paper_scene(camera_x_m=0.05 * i), seed=10 + i)
         write_frame(folder, f"f{i:03d}", frame)
     out = tmp_path / "out"
     assert main(["run", str(folder), "--out", str(out), "--quiet"]) == 0
-    assert len(calls) == warmed
+    assert len(warm_ups) == warmed
     assert len((out / "detections.jsonl").read_text().splitlines()) == n_frames
+
+
+@pytest.mark.parametrize(("max_frames", "warmed"), [(None, 1), (1, 0)])
+def test_detect_warms_up_for_more_than_one_frame_to_do(
+    tmp_path, warm_ups, max_frames: int | None, warmed: int
+):
+    from fallguard.cli import main
+    from fallguard.sim import write_frame
+
+    folder = tmp_path / "frames"
+    for i in range(2):
+        frame, _ = render(paper_scene(camera_x_m=0.05 * i), seed=10 + i)
+        write_frame(folder, f"f{i:03d}", frame)
+    out = tmp_path / "out.jsonl"
+    limit = [] if max_frames is None else ["--max-frames", str(max_frames)]
+    assert main(["detect", str(folder), "--json", str(out), *limit]) == 0
+    assert len(warm_ups) == warmed
+    assert len(out.read_text().splitlines()) == (max_frames or 2)

@@ -221,7 +221,8 @@ def run(args: argparse.Namespace) -> int:
         camera = camera_from_spec(args.camera) if args.camera else None
         source = open_source(args.source, camera=camera, depth_scale_m=args.depth_scale)
         n = len(source) if hasattr(source, "__len__") else 0
-        if n != 1:  # many frames (0: not known): the first should not pay the models' set-up
+        to_do = n if args.max_frames is None or n == 0 else min(n, args.max_frames)
+        if to_do != 1:  # many frames (0: not known): the first should not pay the set-up
             pipeline.warm_up()
         pose = None
         if args.pose:

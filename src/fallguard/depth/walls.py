@@ -11,9 +11,8 @@ inliers are removed and the next one is sought, up to ``max_surfaces``. A surfac
 runs off the image's top edge is taller than it is seen: a camera pitched to the floor
 sees the far wall's foot as a strip along the top of the image. It is a surface when it
 is ``cut_min_height_m`` tall and ``cut_min_length_m`` long (longer than the things on a
-floor). The search stops
-as soon as the points left cannot hold a surface (too few, too little height span, no foot,
-too short an extent), which changes no result.
+floor). The search stops as soon as the points left cannot hold a surface (too few, too
+little height span, no foot, too short an extent), which changes no result.
 
 Pure: depth and floor in, :class:`VerticalSurface` out. The rules use them without a map
 ("part of a wall", "furniture by the wall"); the pipeline times the search as ``walls``
@@ -72,7 +71,6 @@ class WallConfig:
         to 0.17 m, in samples 0.09-0.14 m above the floor), and longer than a trip hazard
         is wide (shoes, books, boxes and toys are under 0.6 m; a thing as long as a wall's
         foot in view is furniture or structure).
-
     inlier_k_sigma, inlier_min_m : float
         A point is on a line within ``k * sigma_z(z) + inlier_min_m`` (a cabinet front's
         handles and a skirting board stand out 1-2 cm).
